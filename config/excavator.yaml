@@ -1,0 +1,84 @@
+# The packaged excavator: Section 5 of Salinic, Boskovic, Nikolic (2014) plus what the paper does not give.
+# Frames are the paper's (docs/frames.md): xi (x) to the machine's right, eta (y) forward along the boom at
+# slew 0, zeta (z) up; every body frame is parallel to Oxyz at q = 0. Vectors are [xi, eta, zeta] in metres,
+# in the frame of the body named. "paper" marks a value from Section 5; everything else is our choice for a
+# 20 t class machine (the class the paper's boom and arm masses belong to), with its reasoning beside it.
+# Each planar vector of the paper was placed in the eta-zeta plane by the angles noted; the loader derives
+# p1..p9, delta1..delta3 and gamma3 + gamma4 back from these points (test/test_config.py checks them).
+gravity_m_s2: 9.81
+
+bodies:
+  chassis:                      # V0, tracks and undercarriage; not given by the paper
+    mass_kg: 8000.0             # ~40 % of a 20 t machine
+    inertia_kg_m2: [[5893.0, 0.0, 0.0], [0.0, 14167.0, 0.0], [0.0, 0.0, 18727.0]]  # box 2.8 x 4.5 x 1.0 m
+    ell_m: [0.0, 0.0, 1.25]     # C0 O1: slew axis through C0, boom foot 1.25 m above C0 (2.0 m above ground)
+  platform:                     # V1, upper structure, cab and counterweight; not given by the paper
+    mass_kg: 9000.0
+    inertia_kg_m2: [[13080.0, 0.0, 0.0], [0.0, 6960.0, 0.0], [0.0, 0.0, 17880.0]]  # box 2.8 x 4.0 x 1.2 m
+    ell_m: [0.0, 0.05, 0.0]     # O1 O2, paper l1 = 0.05 m, placed along eta
+    com_m: [0.0, -0.6, -0.5]    # O1 C1: counterweight keeps C1 behind the slew axis
+  boom:                         # V2
+    mass_kg: 1566.0             # paper
+    # paper I_C2xi2 = 14250.6; the other two: a slender 0.5 x 0.6 m section, principal axes along the frame
+    inertia_kg_m2: [[14250.6, 0.0, 0.0], [0.0, 80.0, 0.0], [0.0, 0.0, 14236.0]]
+    ell_m: [0.0, 5.16, 0.0]     # O2 O3, paper l2 = 5.16 m, along eta at q2 = 0
+    com_m: [0.0, 2.62127, 0.68778]    # O2 C2, paper l_C2 = 2.71 m at 0.2566 rad above eta2 (banana boom)
+  arm:                          # V3
+    mass_kg: 735.0              # paper
+    inertia_kg_m2: [[727.7, 0.0, 0.0], [0.0, 17.3, 0.0], [0.0, 0.0, 720.0]]   # paper I_C3xi3 = 727.7
+    ell_m: [0.0, 2.59, 0.0]     # O3 O4, paper l3 = 2.59 m
+    com_m: [0.0, 0.60513, 0.20836]    # O3 C3, paper l_C3 = 0.64 m at 0.3316 rad above eta3
+  bucket:                       # V4
+    mass_kg: 432.0              # paper
+    inertia_kg_m2: [[224.6, 0.0, 0.0], [0.0, 150.0, 0.0], [0.0, 0.0, 160.0]]  # paper I_C4xi4 = 224.6
+    com_m: [0.0, 0.6001, -0.24977]    # O4 C4, paper l_C4 = 0.65 m at 0.3944 rad below eta4
+    tip_m: [0.0, 1.0977, -0.75097]    # O4 K, paper O4K = 1.33 m, at 0.6 rad below eta4 (bucket open at q4 = 0)
+    width_m: 1.0                # cutting-edge width of a 0.9 m^3 bucket
+    theta_b_rad: 1.0            # bucket bottom to eta4 (Fig. 2): the bottom is near-tangent to the tip's circle
+    delta_rad: 0.1              # paper: 0.1 <= delta <= 0.45, "often 0.1"
+
+cylinders:
+  # One equivalent cylinder per function in the symmetry plane (a real boom has two side by side).
+  anchors_m:
+    A1: [0.0, 0.01347, -0.69905]   # platform; O2A1 = p1 = 0.7 at -1.623 rad
+    A2: [0.0, 2.65598, -0.53839]   # boom; O2A2 = p2 = 2.71 at -0.2 rad, delta1 = 1.423 between them
+    A3: [0.0, 2.44705, 0.69273]    # boom; O3A3 = p3 = 2.8 at pi - 0.25 rad
+    A4: [0.0, -0.74606, 0.1905]    # arm; O3A4 = p4 = 0.77 on O3A3 at q3 = 0 (delta2 = 0)
+    A5: [0.0, 0.33354, 0.47367]    # arm; A8A5 = p5 = 1.93, delta3 = 0.1222 from the line O4A8
+    A7: [0.0, -0.12488, 0.34297]   # bucket; O4A7 = p7 = 0.365 at gamma4 = 1.92 rad
+    A8: [0.0, 2.21407, 0.0395]     # arm; O4A8 = p8 = 0.378 at pi - gamma3, gamma3 = 0.1047
+  side_link_m: 0.5              # p6 = |A8 A6|, paper
+  bucket_link_m: 0.5            # p9 = |A7 A6|, paper
+  linkage_branch: 1             # A6 on the left of A8 -> A7 (above the arm), the usual assembly
+  stroke_m:                     # cylinder lengths at the end stops; they set the joint ranges
+    boom: [2.10, 3.25]
+    arm: [2.06, 3.45]
+    bucket: [1.50, 2.345]
+  end_stop:
+    stiffness_n_m: 5.0e7
+    damping_n_s_m: 1.0e6
+
+initial_joint_positions_rad: [0.0, -0.1744, 0.436, 0.0]   # the paper's digging pose at t = 0
+
+foundation:
+  ground_height_m: -0.75        # world z of the soil surface: C0 is 0.75 m above it
+  winkler:                      # compression-only Winkler bed under the two track footprints
+    soil: medium_dense_sand     # a preset below, or give subgrade_modulus_n_m3 itself
+    damping_n_s_m3: 1.0e5       # Kelvin-Voigt c_s per unit area; vertical mode damping ratio ~0.14
+    track_length_m: 3.7         # peers.md: two tracks of 3.7 x 0.6 m under a 20 t machine
+    track_width_m: 0.6
+    track_gauge_m: 2.2          # centre to centre, along xi
+    points_along: 8             # Gauss points per track along eta
+    points_across: 2            # and across
+    grip_stiffness_n_m: 2.0e7           # track-soil shear on x and y, ~5 Hz horizontally
+    grip_yaw_stiffness_n_m_rad: 5.0e7   # and on phi3
+    grip_damping_n_s_m: 2.5e5
+    grip_yaw_damping_n_m_s_rad: 6.3e5
+  linear:                       # Pi = 1/2 chi^T K chi, D = 1/2 chid^T C chid, as in the paper; chi from the unloaded soil
+    stiffness: [2.0e7, 2.0e7, 1.3e8, 1.5e8, 1.4e8, 5.0e7]     # N/m for x, y, z; N m/rad for phi1..phi3
+    damping: [2.5e5, 2.5e5, 6.5e5, 6.0e5, 6.0e5, 6.3e5]       # N s/m; N m s/rad
+  presets_subgrade_modulus_n_m3:      # Bowles' modulus of subgrade reaction, mid-range (peers.md)
+    loose_sand: 1.0e7           # 4.8-16 MN/m^3
+    medium_dense_sand: 3.0e7    # 9.6-80
+    dense_sand: 9.6e7           # 64-128
+    clay: 2.4e7                 # 12-48

@@ -1,0 +1,452 @@
+"""Compiled kernels of the Kane's-equation model (Šalinić, Bošković, Nikolić 2014).
+
+Everything here works in the paper's frames (see docs/frames.md) on plain arrays, so that numba can
+compile it; `model.py` is the typed, documented face of it. Bodies p = 0..4 are V0 chassis, V1 platform,
+V2 boom, V3 arm, V4 bucket. Vectors carry the frame of their body (the paper's superscript (p)).
+
+The generalized speeds are the time derivatives of the generalized coordinates:
+rigid foundation ``q = [q1..q4]``; deformable ``q = [x, y, z, phi1, phi2, phi3, q1..q4]``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+RIGID = 0
+WINKLER = 1
+LINEAR = 2
+
+_CACHE = True
+
+
+@njit(cache=_CACHE, inline='always')
+def _c3(a0, a1, a2, b0, b1, b2):
+    """(a0, a1, a2) x (b0, b1, b2) on scalars, so that the hot loops allocate nothing."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=_CACHE, inline='always')
+def _mtv(a, x0, x1, x2):
+    """a^T x for a 3 x 3 a, on scalars."""
+    return (a[0, 0] * x0 + a[1, 0] * x1 + a[2, 0] * x2, a[0, 1] * x0 + a[1, 1] * x1 + a[2, 1] * x2,
+            a[0, 2] * x0 + a[1, 2] * x1 + a[2, 2] * x2)
+
+
+@njit(cache=_CACHE, inline='always')
+def _mv(a, x0, x1, x2):
+    """a x for a 3 x 3 a, on scalars."""
+    return (a[0, 0] * x0 + a[0, 1] * x1 + a[0, 2] * x2, a[1, 0] * x0 + a[1, 1] * x1 + a[1, 2] * x2,
+            a[2, 0] * x0 + a[2, 1] * x1 + a[2, 2] * x2)
+
+
+@njit(cache=_CACHE)
+def rodrigues(e, angle):
+    """eq. (1): A^r = I + (1 - cos q) ~e^2 + sin q ~e, the rotation by `angle` about the unit axis e."""
+    c = math.cos(angle)
+    s = math.sin(angle)
+    v = 1.0 - c
+    x, y, z = e[0], e[1], e[2]
+    a = np.empty((3, 3))
+    a[0, 0] = c + x * x * v
+    a[0, 1] = x * y * v - z * s
+    a[0, 2] = x * z * v + y * s
+    a[1, 0] = y * x * v + z * s
+    a[1, 1] = c + y * y * v
+    a[1, 2] = y * z * v - x * s
+    a[2, 0] = z * x * v - y * s
+    a[2, 1] = z * y * v + x * s
+    a[2, 2] = c + z * z * v
+    return a
+
+
+@njit(cache=_CACHE)
+def bryant(phi):
+    """eq. (34): A_{-1,0} for the Bryant angles phi = (phi1, phi2, phi3), no small-angle linearisation."""
+    c1, s1 = math.cos(phi[0]), math.sin(phi[0])
+    c2, s2 = math.cos(phi[1]), math.sin(phi[1])
+    c3, s3 = math.cos(phi[2]), math.sin(phi[2])
+    a = np.empty((3, 3))
+    a[0, 0] = c2 * c3
+    a[0, 1] = -c2 * s3
+    a[0, 2] = s2
+    a[1, 0] = c3 * s1 * s2 + c1 * s3
+    a[1, 1] = c1 * c3 - s1 * s2 * s3
+    a[1, 2] = -c2 * s1
+    a[2, 0] = -c1 * c3 * s2 + s1 * s3
+    a[2, 1] = c3 * s1 + c1 * s2 * s3
+    a[2, 2] = c1 * c2
+    return a
+
+
+@njit(cache=_CACHE)
+def bryant_rate_matrix(phi, phid):
+    """E(phi) with omega_0^(0) = E phid (from eq. (35)), and dE/dt phid, the velocity-product part of (36)."""
+    c2, s2 = math.cos(phi[1]), math.sin(phi[1])
+    c3, s3 = math.cos(phi[2]), math.sin(phi[2])
+    e = np.zeros((3, 3))
+    e[0, 0] = c2 * c3
+    e[0, 1] = s3
+    e[1, 0] = -c2 * s3
+    e[1, 1] = c3
+    e[2, 0] = s2
+    e[2, 2] = 1.0
+    d2, d3 = phid[1], phid[2]
+    edot = np.zeros((3, 3))
+    edot[0, 0] = -s2 * c3 * d2 - c2 * s3 * d3
+    edot[0, 1] = c3 * d3
+    edot[1, 0] = s2 * s3 * d2 - c2 * c3 * d3
+    edot[1, 1] = -s3 * d3
+    edot[2, 0] = c2 * d2
+    return e, np.array(_mv(edot, phid[0], phid[1], phid[2]))
+
+
+@njit(cache=_CACHE)
+def kinematics(q, qd, mode, ell, ell_c, axes):
+    """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation.
+
+    Returns, for p = 0..4: R[p] = A_{-1,p}; r_o[p] the world position of the body frame origin (C0 for
+    p = 0, O_p otherwise); r_c[p] of the mass centre C_p; omega[p]^(p); the partial angular velocities
+    jw[p] = d omega_p / d qd and partial velocities jv[p] = d V_Cp / d qd (3 x n, frame p); and the
+    velocity-product parts eps_b[p], acc_b[p] of epsilon_p and a_Cp (the terms of (5), (7) without qdd).
+    """
+    n = q.shape[0]
+    j0 = n - 4
+    rot = np.zeros((5, 3, 3))
+    r_o = np.zeros((5, 3))
+    r_c = np.zeros((5, 3))
+    omega = np.zeros((5, 3))
+    jw = np.zeros((5, 3, n))
+    jv = np.zeros((5, 3, n))
+    eps_b = np.zeros((5, 3))
+    acc_b = np.zeros((5, 3))
+    if mode == RIGID:
+        for r in range(3):
+            rot[0, r, r] = 1.0
+    else:
+        rot[0] = bryant(q[3:6])
+        e_mat, edot_phid = bryant_rate_matrix(q[3:6], qd[3:6])
+        for r in range(3):
+            r_o[0, r] = q[r]
+            r_c[0, r] = q[r]
+            eps_b[0, r] = edot_phid[r]                 # eq. (36), the part without phidd
+            for c in range(3):
+                omega[0, r] += e_mat[r, c] * qd[3 + c]  # eq. (35)
+                jw[0, r, 3 + c] = e_mat[r, c]
+                jv[0, r, c] = rot[0, c, r]             # eq. (37)
+    for i in range(1, 5):
+        a = rodrigues(axes[i], q[j0 + i - 1])         # A^r_i = A_{i-1,i}, eq. (1)
+        e0, e1, e2 = axes[i, 0], axes[i, 1], axes[i, 2]
+        d0 = ell[i - 1, 0] - ell_c[i - 1, 0]           # C_{i-1} O_i in frame i-1
+        d1 = ell[i - 1, 1] - ell_c[i - 1, 1]
+        d2 = ell[i - 1, 2] - ell_c[i - 1, 2]
+        c0, c1, c2 = ell_c[i, 0], ell_c[i, 1], ell_c[i, 2]
+        w0, w1, w2 = omega[i - 1, 0], omega[i - 1, 1], omega[i - 1, 2]
+        qdi = qd[j0 + i - 1]
+        o0, o1, o2 = _mtv(a, w0, w1, w2)
+        o0 += qdi * e0                                 # eq. (4)
+        o1 += qdi * e1
+        o2 += qdi * e2
+        omega[i, 0], omega[i, 1], omega[i, 2] = o0, o1, o2
+        ncol = j0 + i
+        for kk in range(ncol):                         # eqs. (10), (11): d/dqd of (4), (6)
+            pw0, pw1, pw2 = jw[i - 1, 0, kk], jw[i - 1, 1, kk], jw[i - 1, 2, kk]
+            nw0, nw1, nw2 = _mtv(a, pw0, pw1, pw2)
+            if kk == ncol - 1:
+                nw0 += e0
+                nw1 += e1
+                nw2 += e2
+            jw[i, 0, kk], jw[i, 1, kk], jw[i, 2, kk] = nw0, nw1, nw2
+            x0, x1, x2 = _c3(pw0, pw1, pw2, d0, d1, d2)
+            v0, v1, v2 = _mtv(a, jv[i - 1, 0, kk] + x0, jv[i - 1, 1, kk] + x1, jv[i - 1, 2, kk] + x2)
+            y0, y1, y2 = _c3(nw0, nw1, nw2, c0, c1, c2)
+            jv[i, 0, kk], jv[i, 1, kk], jv[i, 2, kk] = v0 + y0, v1 + y1, v2 + y2
+        x0, x1, x2 = _c3(w0, w1, w2, e0, e1, e2)        # eq. (5) without qdd
+        b0, b1, b2 = _mtv(a, eps_b[i - 1, 0] + qdi * x0, eps_b[i - 1, 1] + qdi * x1, eps_b[i - 1, 2] + qdi * x2)
+        eps_b[i, 0], eps_b[i, 1], eps_b[i, 2] = b0, b1, b2
+        # eq. (7) without qdd
+        x0, x1, x2 = _c3(eps_b[i - 1, 0], eps_b[i - 1, 1], eps_b[i - 1, 2], d0, d1, d2)
+        y0, y1, y2 = _c3(w0, w1, w2, d0, d1, d2)
+        z0, z1, z2 = _c3(w0, w1, w2, y0, y1, y2)
+        u0, u1, u2 = _mtv(a, acc_b[i - 1, 0] + x0 + z0, acc_b[i - 1, 1] + x1 + z1, acc_b[i - 1, 2] + x2 + z2)
+        x0, x1, x2 = _c3(b0, b1, b2, c0, c1, c2)
+        y0, y1, y2 = _c3(o0, o1, o2, c0, c1, c2)
+        z0, z1, z2 = _c3(o0, o1, o2, y0, y1, y2)
+        acc_b[i, 0], acc_b[i, 1], acc_b[i, 2] = u0 + x0 + z0, u1 + x1 + z1, u2 + x2 + z2
+        for r in range(3):
+            for c in range(3):
+                rot[i, r, c] = rot[i - 1, r, 0] * a[0, c] + rot[i - 1, r, 1] * a[1, c] + rot[i - 1, r, 2] * a[2, c]
+        l0, l1, l2 = _mv(rot[i - 1], ell[i - 1, 0], ell[i - 1, 1], ell[i - 1, 2])
+        r_o[i, 0], r_o[i, 1], r_o[i, 2] = r_o[i - 1, 0] + l0, r_o[i - 1, 1] + l1, r_o[i - 1, 2] + l2
+        l0, l1, l2 = _mv(rot[i], c0, c1, c2)
+        r_c[i, 0], r_c[i, 1], r_c[i, 2] = r_o[i, 0] + l0, r_o[i, 1] + l1, r_o[i, 2] + l2
+    return rot, r_o, r_c, omega, jw, jv, eps_b, acc_b
+
+
+@njit(cache=_CACHE)
+def four_bar(q4, anchors, links, branch, ell3, e4):
+    """Bucket four-bar A8 O4 A7 A6 (Fig. 6) closed by vectors, eqs. (23)-(31), in the arm frame (3).
+
+    Returns A6^(3), dA6/dq4 and the sine of the transmission angle at A6 (zero at a singular position).
+    """
+    a8 = anchors[7]
+    r0, r1, r2 = _mv(rodrigues(e4, q4), anchors[6, 0], anchors[6, 1], anchors[6, 2])   # O4 A7, frame 3
+    a7 = np.array((ell3[0] + r0, ell3[1] + r1, ell3[2] + r2))
+    a7d = np.array(_c3(e4[0], e4[1], e4[2], r0, r1, r2))
+    dy, dz = a7[1] - a8[1], a7[2] - a8[2]
+    p = math.sqrt(dy * dy + dz * dz)                   # the diagonal p of eq. (29)
+    side, link = links[0], links[1]                    # |A8 A6| (p6) and |A7 A6| (p9)
+    along = (side * side - link * link + p * p) / (2.0 * p)
+    h2 = side * side - along * along
+    h = math.sqrt(h2) if h2 > 0.0 else 0.0
+    uy, uz = dy / p, dz / p
+    a6 = np.empty(3)
+    a6[0] = a8[0]
+    a6[1] = a8[1] + along * uy - branch * h * uz
+    a6[2] = a8[2] + along * uz + branch * h * uy
+    # d/dq4 of |A6 - A8| = p6 and |A6 - A7| = p9: (A6 - A8).dA6 = 0, (A6 - A7).(dA6 - dA7) = 0
+    b1y, b1z = a6[1] - a8[1], a6[2] - a8[2]
+    b2y, b2z = a6[1] - a7[1], a6[2] - a7[2]
+    det = b1y * b2z - b1z * b2y
+    rhs = b2y * a7d[1] + b2z * a7d[2]
+    a6d = np.zeros(3)
+    a6d[1] = -b1z * rhs / det
+    a6d[2] = b1y * rhs / det
+    return a6, a6d, det / (side * link)
+
+
+@njit(cache=_CACHE)
+def cylinders(qj, anchors, links, branch, ell, axes):
+    """Cylinder lengths s_12, s_34, s_56 (eqs. (20)-(22)) and ds/dq_{i+1} for the joint each one drives.
+
+    `qj` = (q1..q4). Anchors: rows A1..A8, each in the frame of its body (A1: V1; A2, A3: V2; A4, A5,
+    A8: V3; A7: V4; A6 is solved by the four-bar). Returns s (3,), ds/dq (3,) and the four-bar's sine.
+    """
+    s = np.empty(3)
+    ds = np.empty(3)
+    for c in range(2):                                 # HC1 on joint 2 (V1-V2), HC2 on joint 3 (V2-V3)
+        body = c + 2
+        a = rodrigues(axes[body], qj[body - 1])
+        far = anchors[2 * c + 1]
+        f0, f1, f2 = _mv(a, far[0], far[1], far[2])
+        near = anchors[2 * c]
+        d0 = ell[body - 1, 0] + f0 - near[0]
+        d1 = ell[body - 1, 1] + f1 - near[1]
+        d2 = ell[body - 1, 2] + f2 - near[2]
+        s[c] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        x0, x1, x2 = _c3(axes[body, 0], axes[body, 1], axes[body, 2], f0, f1, f2)
+        ds[c] = (d0 * x0 + d1 * x1 + d2 * x2) / s[c]  # eq. (32): u . d r_A/dq
+    a6, a6d, sin_t = four_bar(qj[3], anchors, links, branch, ell[3], axes[4])
+    d0, d1, d2 = a6[0] - anchors[4, 0], a6[1] - anchors[4, 1], a6[2] - anchors[4, 2]
+    s[2] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    ds[2] = (d0 * a6d[0] + d1 * a6d[1] + d2 * a6d[2]) / s[2]
+    return s, ds, sin_t
+
+
+@njit(cache=_CACHE)
+def soil_foundation_forces(q, qd, mode, rot0, contact_pts, contact_k, contact_c, ground_z,
+                           grip_k, grip_c, lin_k, lin_c):
+    """Generalized soil forces -dPi/dchi - dD/dchid of eq. (39) and the soil's potential energy Pi.
+
+    WINKLER: compression-only Kelvin-Voigt springs at quadrature points of the track footprints
+    (a Winkler bed, Pi = 1/2 sum k_i w_i^2, D = 1/2 sum c_i wd_i^2 while in contact, the force never
+    pulling), plus linear grip springs on x, y and phi3. LINEAR: Pi = 1/2 chi^T K chi, D = 1/2 chid^T C chid.
+    """
+    n = q.shape[0]
+    gen = np.zeros(n)
+    energy = 0.0
+    if mode == RIGID:
+        return gen, energy
+    chi = q[0:6]
+    chid = qd[0:6]
+    if mode == LINEAR:
+        for i in range(6):
+            gen[i] = -lin_k[i] * chi[i] - lin_c[i] * chid[i]
+            energy += 0.5 * lin_k[i] * chi[i] * chi[i]
+        return gen, energy
+    e_mat, _ = bryant_rate_matrix(q[3:6], qd[3:6])
+    w0, w1, w2 = _mv(e_mat, qd[3], qd[4], qd[5])      # omega_0^(0), eq. (35)
+    m0, m1, m2 = 0.0, 0.0, 0.0
+    for k in range(contact_pts.shape[0]):
+        r = contact_pts[k]
+        z = q[2] + rot0[2, 0] * r[0] + rot0[2, 1] * r[1] + rot0[2, 2] * r[2]
+        sink = ground_z - z
+        if sink <= 0.0:
+            continue
+        v0, v1, v2 = _c3(w0, w1, w2, r[0], r[1], r[2])
+        zd = qd[2] + rot0[2, 0] * v0 + rot0[2, 1] * v1 + rot0[2, 2] * v2
+        f = contact_k[k] * sink - contact_c[k] * zd
+        if f < 0.0:
+            f = 0.0
+        energy += 0.5 * contact_k[k] * sink * sink
+        gen[2] += f
+        x0, x1, x2 = _c3(r[0], r[1], r[2], rot0[2, 0] * f, rot0[2, 1] * f, rot0[2, 2] * f)
+        m0 += x0                                       # moment about C0, frame 0, of the force (0, 0, f)
+        m1 += x1
+        m2 += x2
+    g3, g4, g5 = _mtv(e_mat, m0, m1, m2)
+    gen[3] += g3
+    gen[4] += g4
+    gen[5] += g5
+    for i in range(2):
+        gen[i] += -grip_k[0] * chi[i] - grip_c[0] * chid[i]
+        energy += 0.5 * grip_k[0] * chi[i] * chi[i]
+    gen[5] += -grip_k[1] * chi[5] - grip_c[1] * chid[5]
+    energy += 0.5 * grip_k[1] * chi[5] * chi[5]
+    return gen, energy
+
+
+@njit(cache=_CACHE)
+def end_stop_forces(s, sd, stroke, stop_k, stop_c):
+    """Cylinder end stops: a stiff, damped contact beyond the stroke limits, along each cylinder (N)."""
+    f = np.zeros(3)
+    for c in range(3):
+        over = s[c] - stroke[c, 1]
+        under = stroke[c, 0] - s[c]
+        if over > 0.0:
+            f[c] = min(0.0, -stop_k * over - stop_c * sd[c])
+        elif under > 0.0:
+            f[c] = max(0.0, stop_k * under - stop_c * sd[c])
+    return f
+
+
+@njit(cache=_CACHE)
+def dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                   anchors, links, branch, stroke, stop_k, stop_c,
+                   contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
+    """Mass matrix M and passive forcing f_p of Kane's equations (8), (38): M qdd = f_p + tau.
+
+    f_p = Q_g (13), (39) + soil foundation forces (39) + end-stop forces through ds/dq (33), minus the
+    velocity-product part of the generalized inertia forces (9), (40). Also returns the tip Jacobian
+    dV_K/dqd in the world frame (eqs. (16)-(18)) and ds/dq (3,) for the actuator map (33).
+    """
+    n = q.shape[0]
+    j0 = n - 4
+    rot, r_o, r_c, omega, jw, jv, eps_b, acc_b = kinematics(q, qd, mode, ell, ell_c, axes)
+    m_mat = np.zeros((n, n))
+    f = np.zeros(n)
+    first = 0 if mode != RIGID else 1
+    iw = np.empty((3, n))
+    for p in range(first, 5):
+        ip = inertia[p]
+        ncol = n if p == 0 else j0 + p                 # body p moves with chi and q1..qp only
+        for kk in range(ncol):
+            iw[0, kk], iw[1, kk], iw[2, kk] = _mv(ip, jw[p, 0, kk], jw[p, 1, kk], jw[p, 2, kk])
+        mp = mass[p]
+        for kk in range(ncol):                         # eq. (9), the qdd terms: M
+            for ll in range(kk, ncol):
+                v = mp * (jv[p, 0, kk] * jv[p, 0, ll] + jv[p, 1, kk] * jv[p, 1, ll] + jv[p, 2, kk] * jv[p, 2, ll])
+                v += jw[p, 0, kk] * iw[0, ll] + jw[p, 1, kk] * iw[1, ll] + jw[p, 2, kk] * iw[2, ll]
+                m_mat[kk, ll] += v
+        w0, w1, w2 = omega[p, 0], omega[p, 1], omega[p, 2]
+        h0, h1, h2 = _mv(ip, w0, w1, w2)
+        x0, x1, x2 = _c3(w0, w1, w2, h0, h1, h2)
+        e0, e1, e2 = _mv(ip, eps_b[p, 0], eps_b[p, 1], eps_b[p, 2])
+        t0, t1, t2 = e0 + x0, e1 + x1, e2 + x2          # I eps + omega x I omega, velocity part of (9)
+        g0 = mp * (-gravity * rot[p, 2, 0] - acc_b[p, 0])   # m ([0, 0, -g]^(p) - a), eqs. (13), (9)
+        g1 = mp * (-gravity * rot[p, 2, 1] - acc_b[p, 1])
+        g2 = mp * (-gravity * rot[p, 2, 2] - acc_b[p, 2])
+        for kk in range(ncol):
+            f[kk] += (jv[p, 0, kk] * g0 + jv[p, 1, kk] * g1 + jv[p, 2, kk] * g2
+                      - jw[p, 0, kk] * t0 - jw[p, 1, kk] * t1 - jw[p, 2, kk] * t2)
+    for kk in range(n):
+        for ll in range(kk):
+            m_mat[kk, ll] = m_mat[ll, kk]
+    soil, _ = soil_foundation_forces(q, qd, mode, rot[0], contact_pts, contact_k, contact_c, ground_z,
+                                     grip_k, grip_c, lin_k, lin_c)
+    f += soil
+    s, ds, _ = cylinders(q[j0:], anchors, links, branch, ell, axes)
+    sd = np.empty(3)
+    for c in range(3):
+        sd[c] = ds[c] * qd[j0 + c + 1]
+    stops = end_stop_forces(s, sd, stroke, stop_k, stop_c)
+    for c in range(3):
+        f[j0 + c + 1] += stops[c] * ds[c]                                  # eq. (33)
+    jk = np.empty((3, n))                                                  # eq. (18), world frame
+    r0, r1, r2 = tip[0] - ell_c[4, 0], tip[1] - ell_c[4, 1], tip[2] - ell_c[4, 2]
+    for kk in range(n):
+        x0, x1, x2 = _c3(jw[4, 0, kk], jw[4, 1, kk], jw[4, 2, kk], r0, r1, r2)
+        jk[0, kk], jk[1, kk], jk[2, kk] = _mv(rot[4], jv[4, 0, kk] + x0, jv[4, 1, kk] + x1, jv[4, 2, kk] + x2)
+    return m_mat, f, jk, ds
+
+
+@njit(cache=_CACHE)
+def cholesky_solve(a, b):
+    """Solve a x = b for a small symmetric positive definite a (the mass matrix)."""
+    n = b.shape[0]
+    l = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= l[i, k] * l[j, k]
+            if i == j:
+                l[i, i] = math.sqrt(acc)
+            else:
+                l[i, j] = acc / l[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= l[i, k] * y[k]
+        y[i] = acc / l[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= l[k, i] * x[k]
+        x[i] = acc / l[i, i]
+    return x
+
+
+@njit(cache=_CACHE)
+def accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                  anchors, links, branch, stroke, stop_k, stop_c,
+                  contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
+    """Forward dynamics qdd from the actuators (slew torque N m, three cylinder forces N) and the
+    digging resistance at K (world frame, N): the right-hand side the integrators evaluate."""
+    n = q.shape[0]
+    j0 = n - 4
+    m_mat, f, jk, ds = dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                                      anchors, links, branch, stroke, stop_k, stop_c,
+                                      contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c,
+                                      lin_k, lin_c)
+    f[j0] += actuators[0]                                                  # eq. (14)
+    for c in range(3):
+        f[j0 + c + 1] += actuators[c + 1] * ds[c]                          # eq. (33)
+    for kk in range(n):                                                    # eq. (17)
+        f[kk] += jk[0, kk] * tip_force[0] + jk[1, kk] * tip_force[1] + jk[2, kk] * tip_force[2]
+    return cholesky_solve(m_mat, f)
+
+
+@njit(cache=_CACHE)
+def rk4_steps(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+              tip, anchors, links, branch, stroke, stop_k, stop_c,
+              contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
+    """Classical fourth-order Runge-Kutta, `steps` fixed steps of dt seconds with constant inputs."""
+    q = q.copy()
+    qd = qd.copy()
+    for _ in range(steps):
+        k1q = qd
+        k1v = accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
+        q2 = q + 0.5 * dt * k1q
+        k2q = qd + 0.5 * dt * k1v
+        k2v = accelerations(q2, k2q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
+        q3 = q + 0.5 * dt * k2q
+        k3q = qd + 0.5 * dt * k2v
+        k3v = accelerations(q3, k3q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
+        q4 = q + dt * k3q
+        k4q = qd + dt * k3v
+        k4v = accelerations(q4, k4q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
+        q = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
+        qd = qd + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return q, qd

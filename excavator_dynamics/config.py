@@ -1,0 +1,283 @@
+"""The excavator's YAML model file: finding it, reading it, validating it.
+
+A bad file fails at load with one :class:`ConfigError` naming the field and the reason, e.g.
+``config/excavator.yaml: bodies.boom.mass_kg: must be > 0, got -3.0``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import re
+
+import numpy as np
+import yaml
+
+PACKAGE = 'excavator_dynamics'
+BODY_NAMES = ('chassis', 'platform', 'boom', 'arm', 'bucket')
+CYLINDER_NAMES = ('boom', 'arm', 'bucket')
+ANCHOR_NAMES = ('A1', 'A2', 'A3', 'A4', 'A5', 'A6', 'A7', 'A8')
+
+
+class ConfigError(ValueError):
+    """A model, soil or scenario file that cannot be used; the message names the field and the reason."""
+
+
+def config_dir() -> Path:
+    """The installed config folder: the ament index, then <prefix>/share, then the source tree."""
+    candidates = []
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / 'share' / PACKAGE / 'config')
+    candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
+    candidates.append(Path(__file__).resolve().parent.parent / 'config')
+    for c in candidates:
+        if (c / 'excavator.yaml').is_file():
+            return c
+    raise ConfigError(f'no {PACKAGE} config folder found; looked in: ' + ', '.join(map(str, candidates)))
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats, so that ``5.0e7`` is a number and not a string."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$|^[-+]?[0-9][0-9_]*\.[0-9_]*$'),
+    list('-+0123456789.'))
+
+
+def read_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a YAML mapping, with errors that name the file."""
+    p = Path(path)
+    try:
+        data = yaml.load(p.read_text(), Loader=_Loader)
+    except OSError as exc:
+        raise ConfigError(f'{p}: cannot read: {exc.strerror}') from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{p}: not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f'{p}: must be a YAML mapping at the top level')
+    return data
+
+
+class Fields:
+    """Typed access to a nested mapping that reports the dotted path of a missing or bad field."""
+
+    def __init__(self, data: dict[str, Any], where: str, prefix: str = '') -> None:
+        self._data = data
+        self._where = where
+        self._prefix = prefix
+
+    def path(self, key: str) -> str:
+        return f'{self._prefix}{key}'
+
+    def fail(self, key: str, reason: str) -> ConfigError:
+        return ConfigError(f'{self._where}: {self.path(key)}: {reason}')
+
+    def has(self, key: str) -> bool:
+        return key in self._data
+
+    def sub(self, key: str) -> Fields:
+        value = self._data.get(key)
+        if not isinstance(value, dict):
+            raise self.fail(key, 'missing' if value is None else f'must be a mapping, got {value!r}')
+        return Fields(value, self._where, f'{self.path(key)}.')
+
+    def raw(self, key: str) -> Any:
+        if key not in self._data:
+            raise self.fail(key, 'missing')
+        return self._data[key]
+
+    def number(self, key: str, *, low: float | None = None, high: float | None = None,
+               strict: bool = True, default: float | None = None) -> float:
+        if key not in self._data and default is not None:
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise self.fail(key, f'must be a finite number, got {value!r}')
+        if low is not None and (value <= low if strict else value < low):
+            raise self.fail(key, f'must be {">" if strict else ">="} {low}, got {value}')
+        if high is not None and value > high:
+            raise self.fail(key, f'must be <= {high}, got {value}')
+        return float(value)
+
+    def vector(self, key: str, shape: tuple[int, ...]) -> np.ndarray:
+        value = self.raw(key)
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.fail(key, f'must be numbers of shape {shape}, got {value!r}') from None
+        if arr.shape != shape:
+            raise self.fail(key, f'must have shape {shape}, got {arr.shape}')
+        if not np.all(np.isfinite(arr)):
+            raise self.fail(key, 'must be finite')
+        return arr
+
+    def choice(self, key: str, options: tuple[str, ...] | list[str]) -> str:
+        value = self.raw(key)
+        if value not in options:
+            raise self.fail(key, f'must be one of {", ".join(options)}, got {value!r}')
+        return str(value)
+
+
+def check_inertia(fields: Fields, key: str) -> np.ndarray:
+    """An inertia tensor: symmetric, positive definite, principal moments obeying the triangle inequality."""
+    inertia = fields.vector(key, (3, 3))
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-9 * max(1.0, np.abs(inertia).max())):
+        raise fields.fail(key, 'must be symmetric')
+    moments = np.linalg.eigvalsh(inertia)
+    if moments[0] <= 0.0:
+        raise fields.fail(key, f'must be positive definite, principal moments {moments.round(6).tolist()}')
+    if moments[2] > moments[0] + moments[1] + 1e-9 * moments[2]:
+        raise fields.fail(key, f'principal moments {moments.round(6).tolist()} break the triangle '
+                               'inequality (I3 <= I1 + I2)')
+    return inertia
+
+
+@dataclass(frozen=True)
+class FoundationParameters:
+    """The deformable soil foundation (Section 4; the paper does not print Pi and D)."""
+
+    ground_height_m: float
+    contact_points_m: np.ndarray        # (N, 3), frame 0, relative to C0
+    contact_stiffness_n_m: np.ndarray   # (N,)
+    contact_damping_n_s_m: np.ndarray   # (N,)
+    grip_stiffness: np.ndarray          # (2,): N/m on x and y, N m/rad on phi3
+    grip_damping: np.ndarray            # (2,)
+    linear_stiffness: np.ndarray        # (6,)
+    linear_damping: np.ndarray          # (6,)
+
+
+@dataclass(frozen=True)
+class ModelParameters:
+    """Everything the dynamics need, in SI units and the paper's frames."""
+
+    source: str
+    gravity_m_s2: float
+    mass_kg: np.ndarray                 # (5,)
+    inertia_kg_m2: np.ndarray           # (5, 3, 3), centroidal, body frame
+    ell_m: np.ndarray                   # (5, 3): l0 = C0O1, l1..l3 = O_i O_{i+1}; row 4 unused (0)
+    com_m: np.ndarray                   # (5, 3): l_Ci = O_i C_i (row 0 is 0: C0 is frame 0's origin)
+    tip_m: np.ndarray                   # (3,) O4 K, bucket frame
+    bucket_width_m: float
+    theta_b_rad: float
+    delta_rad: float
+    anchors_m: np.ndarray               # (8, 3): A1..A8 in their bodies' frames (A6 row unused)
+    links_m: np.ndarray                 # (2,): |A8 A6|, |A7 A6|
+    linkage_branch: float
+    stroke_m: np.ndarray                # (3, 2)
+    end_stop_stiffness_n_m: float
+    end_stop_damping_n_s_m: float
+    initial_joint_positions_rad: np.ndarray   # (4,)
+    foundation: FoundationParameters
+    raw: dict[str, Any]
+
+
+def _gauss_points(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(n)
+    return x, w
+
+
+def _foundation(f: Fields) -> FoundationParameters:
+    ground = f.number('ground_height_m', low=None)
+    w = f.sub('winkler')
+    presets = f.sub('presets_subgrade_modulus_n_m3')
+    if w.has('subgrade_modulus_n_m3'):
+        k_s = w.number('subgrade_modulus_n_m3', low=0.0)
+    else:
+        name = w.choice('soil', list(presets._data))
+        k_s = presets.number(name, low=0.0)
+    c_s = w.number('damping_n_s_m3', low=0.0, strict=False)
+    length = w.number('track_length_m', low=0.0)
+    width = w.number('track_width_m', low=0.0)
+    gauge = w.number('track_gauge_m', low=width)
+    n_along = int(w.number('points_along', low=0.0, high=64))
+    n_across = int(w.number('points_across', low=0.0, high=16))
+    xa, wa = _gauss_points(n_along)
+    xc, wc = _gauss_points(n_across)
+    points, areas = [], []
+    for side in (-0.5, 0.5):
+        for i in range(n_along):
+            for j in range(n_across):
+                points.append((side * gauge + 0.5 * width * xc[j], 0.5 * length * xa[i], ground))
+                areas.append(0.25 * length * width * wa[i] * wc[j])
+    area = np.array(areas)
+    lin = f.sub('linear')
+    lin_k = lin.vector('stiffness', (6,))
+    lin_c = lin.vector('damping', (6,))
+    for key, arr in (('stiffness', lin_k), ('damping', lin_c)):
+        if np.any(arr < 0):
+            raise lin.fail(key, f'must be >= 0, got {arr.tolist()}')
+    return FoundationParameters(
+        ground_height_m=ground,
+        contact_points_m=np.array(points),
+        contact_stiffness_n_m=k_s * area,
+        contact_damping_n_s_m=c_s * area,
+        grip_stiffness=np.array([w.number('grip_stiffness_n_m', low=0.0, strict=False),
+                                 w.number('grip_yaw_stiffness_n_m_rad', low=0.0, strict=False)]),
+        grip_damping=np.array([w.number('grip_damping_n_s_m', low=0.0, strict=False),
+                               w.number('grip_yaw_damping_n_m_s_rad', low=0.0, strict=False)]),
+        linear_stiffness=lin_k,
+        linear_damping=lin_c,
+    )
+
+
+def parse_model(data: dict[str, Any], where: str) -> ModelParameters:
+    """Validate a model mapping into :class:`ModelParameters` (geometry is checked by the model)."""
+    top = Fields(data, where)
+    bodies = top.sub('bodies')
+    mass, inertia = np.zeros(5), np.zeros((5, 3, 3))
+    ell, com = np.zeros((5, 3)), np.zeros((5, 3))
+    for p, name in enumerate(BODY_NAMES):
+        b = bodies.sub(name)
+        mass[p] = b.number('mass_kg', low=0.0)
+        inertia[p] = check_inertia(b, 'inertia_kg_m2')
+        if name != 'bucket':
+            ell[p] = b.vector('ell_m', (3,))
+        if name != 'chassis':
+            com[p] = b.vector('com_m', (3,))
+    bucket = bodies.sub('bucket')
+    cyl = top.sub('cylinders')
+    anchors_f = cyl.sub('anchors_m')
+    anchors = np.zeros((8, 3))
+    for k, name in enumerate(ANCHOR_NAMES):
+        if name != 'A6':
+            anchors[k] = anchors_f.vector(name, (3,))
+    branch = cyl.number('linkage_branch', low=None)
+    if branch not in (-1.0, 1.0):
+        raise cyl.fail('linkage_branch', f'must be 1 or -1, got {branch}')
+    stroke_f = cyl.sub('stroke_m')
+    stroke = np.zeros((3, 2))
+    for c, name in enumerate(CYLINDER_NAMES):
+        stroke[c] = stroke_f.vector(name, (2,))
+        if not 0.0 < stroke[c, 0] < stroke[c, 1]:
+            raise stroke_f.fail(name, f'must be [min, max] with 0 < min < max, got {stroke[c].tolist()}')
+    stop = cyl.sub('end_stop')
+    return ModelParameters(
+        source=where,
+        gravity_m_s2=top.number('gravity_m_s2', low=0.0, strict=False),
+        mass_kg=mass, inertia_kg_m2=inertia, ell_m=ell, com_m=com,
+        tip_m=bucket.vector('tip_m', (3,)),
+        bucket_width_m=bucket.number('width_m', low=0.0),
+        theta_b_rad=bucket.number('theta_b_rad', low=-np.pi, high=np.pi),
+        delta_rad=bucket.number('delta_rad', low=-np.pi, high=np.pi),
+        anchors_m=anchors,
+        links_m=np.array([cyl.number('side_link_m', low=0.0), cyl.number('bucket_link_m', low=0.0)]),
+        linkage_branch=branch,
+        stroke_m=stroke,
+        end_stop_stiffness_n_m=stop.number('stiffness_n_m', low=0.0),
+        end_stop_damping_n_s_m=stop.number('damping_n_s_m', low=0.0, strict=False),
+        initial_joint_positions_rad=top.vector('initial_joint_positions_rad', (4,)),
+        foundation=_foundation(top.sub('foundation')),
+        raw=data,
+    )
+
+
+def load_parameters(path: str | os.PathLike[str] | None = None) -> ModelParameters:
+    """Read and validate a model file; None means the packaged default ``config/excavator.yaml``."""
+    p = Path(path) if path is not None else config_dir() / 'excavator.yaml'
+    return parse_model(read_yaml(p), str(p))

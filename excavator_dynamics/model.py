@@ -1,0 +1,323 @@
+"""The excavator model of Šalinić, Bošković, Nikolić (2014): Kane's equations, cylinders, soil foundation.
+
+Usage::
+
+    from excavator_dynamics import load_model
+    model = load_model()                                 # packaged default, rigid foundation
+    model = load_model(foundation='deformable')          # 10 DOF on a Winkler soil bed
+    qdd = model.forward_dynamics(q, qd, tau)
+
+Generalized coordinates (rad, m): rigid ``q = [q1 slew, q2 boom, q3 arm, q4 bucket]``; deformable
+``q = [x, y, z, phi1, phi2, phi3, q1, q2, q3, q4]``. All vectors are in the paper's frames (docs/frames.md).
+The equations of motion are Kane's (8), (38) in the form ``M(q) qdd + h(q, qd) = tau + J_K(q)^T F_K``:
+h holds the velocity-product inertia terms of (9), (40), gravity (13), the soil foundation's forces (39)
+and the cylinder end stops; tau is the generalized actuator force (14), (33); F_K the digging resistance
+at K in the world frame (15)-(18).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from typing import NamedTuple
+
+import numpy as np
+from scipy.optimize import brentq
+
+from . import _kernel as k
+from .config import CYLINDER_NAMES, ConfigError, ModelParameters, load_parameters
+
+JOINT_NAMES = ('slew', 'boom', 'arm', 'bucket')
+BODY_NAMES = ('chassis', 'platform', 'boom', 'arm', 'bucket')
+BASE_COORDINATE_NAMES = ('x', 'y', 'z', 'phi1', 'phi2', 'phi3')
+FOUNDATIONS = ('rigid', 'deformable')
+SOIL_FOUNDATIONS = ('winkler', 'linear')
+# eq. (3): e_1 = [0, 0, 1], e_2 = e_4 = [1, 0, 0], e_3 = [-1, 0, 0], the same in frames i-1 and i
+JOINT_AXES = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+MIN_TRANSMISSION_SINE = 0.1     # the four-bar's transmission angle stays within [5.7 deg, 174.3 deg]
+MIN_LEVER_M = 0.02              # |ds/dq| at least this over a cylinder's joint range
+
+
+class BodyPose(NamedTuple):
+    name: str
+    rotation: np.ndarray            # (3, 3) body frame -> world
+    origin_m: np.ndarray            # (3,) world position of the body frame's origin (C0, O1..O4)
+
+
+class ExcavatorModel:
+    """The multibody model: V0 chassis, V1 platform, V2 boom, V3 arm, V4 bucket (Section 2)."""
+
+    def __init__(self, params: ModelParameters, *, foundation: str = 'rigid',
+                 soil_foundation: str = 'winkler') -> None:
+        if foundation not in FOUNDATIONS:
+            raise ConfigError(f'foundation: must be one of {", ".join(FOUNDATIONS)}, got {foundation!r}')
+        if soil_foundation not in SOIL_FOUNDATIONS:
+            raise ConfigError(f'soil_foundation: must be one of {", ".join(SOIL_FOUNDATIONS)}, '
+                              f'got {soil_foundation!r}')
+        self.params = params
+        self.foundation = foundation
+        self.soil_foundation = soil_foundation
+        self.dof = 4 if foundation == 'rigid' else 10
+        self.joint_names = JOINT_NAMES
+        self.cylinder_names = CYLINDER_NAMES
+        self.coordinate_names = JOINT_NAMES if foundation == 'rigid' else BASE_COORDINATE_NAMES + JOINT_NAMES
+        self.joint_index = slice(self.dof - 4, self.dof)
+        self._mode = k.RIGID if foundation == 'rigid' else (k.WINKLER if soil_foundation == 'winkler'
+                                                            else k.LINEAR)
+        self._mass = params.mass_kg.copy()
+        self._inertia = params.inertia_kg_m2.copy()
+        self._com = params.com_m.copy()
+        self.payload_mass_kg = 0.0
+        self.payload_centre_m = np.zeros(3)
+        f = params.foundation
+        self._args: tuple = ()
+        self._pack()
+        self._ground = f.ground_height_m
+        self.joint_limits_rad = self._joint_limits()
+
+    # -- parameters handed to the kernels ------------------------------------------------------------
+    def _pack(self) -> None:
+        p, f = self.params, self.params.foundation
+        self._args = (self._mode, p.gravity_m_s2, self._mass, self._inertia, p.ell_m, self._com, JOINT_AXES,
+                      p.tip_m, p.anchors_m, p.links_m, p.linkage_branch, p.stroke_m,
+                      p.end_stop_stiffness_n_m, p.end_stop_damping_n_s_m, f.contact_points_m,
+                      f.contact_stiffness_n_m, f.contact_damping_n_s_m, f.ground_height_m,
+                      f.grip_stiffness, f.grip_damping, f.linear_stiffness, f.linear_damping)
+
+    def set_payload(self, mass_kg: float, centre_m: np.ndarray | None = None) -> None:
+        """Soil in the bucket: a point mass (kg) at centre_m (bucket frame, from O4, m) added to V4 (13)."""
+        if not (np.isfinite(mass_kg) and mass_kg >= 0.0):
+            raise ValueError(f'set_payload: mass_kg must be finite and >= 0, got {mass_kg}')
+        centre = np.zeros(3) if centre_m is None else np.asarray(centre_m, dtype=float)
+        m4, c4, i4 = self.params.mass_kg[4], self.params.com_m[4], self.params.inertia_kg_m2[4]
+        total = m4 + mass_kg
+        com = (m4 * c4 + mass_kg * centre) / total
+        d4, dp = c4 - com, centre - com
+        shift = (m4 * (d4 @ d4 * np.eye(3) - np.outer(d4, d4))
+                 + mass_kg * (dp @ dp * np.eye(3) - np.outer(dp, dp)))
+        self._mass[4] = total
+        self._com[4] = com
+        self._inertia[4] = i4 + shift
+        self.payload_mass_kg = float(mass_kg)
+        self.payload_centre_m = centre.copy()
+
+    # -- geometry --------------------------------------------------------------------------------------
+    def _joints(self, q: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(q[self.joint_index], dtype=float)
+
+    def _cylinder_terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        p = self.params
+        return k.cylinders(self._joints(q), p.anchors_m, p.links_m, p.linkage_branch, p.ell_m, JOINT_AXES)
+
+    def cylinder_lengths(self, q: np.ndarray) -> np.ndarray:
+        """s_12, s_34, s_56 (m), eqs. (20)-(22), with the four-bar (23)-(31) for the bucket cylinder."""
+        return self._cylinder_terms(q)[0]
+
+    def cylinder_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """ds/dq (3, n), m/rad: row c is nonzero only in the column of the joint cylinder c drives."""
+        ds = self._cylinder_terms(q)[1]
+        jac = np.zeros((3, self.dof))
+        j0 = self.dof - 4
+        for c in range(3):
+            jac[c, j0 + c + 1] = ds[c]
+        return jac
+
+    def _joint_limits(self) -> np.ndarray:
+        """Joint ranges the stroke limits allow, checked free of singular positions (raises ConfigError)."""
+        p = self.params
+        where = p.source
+        limits = np.array([[-np.inf, np.inf]] * 4)
+        grid = np.linspace(-np.pi, np.pi, 3601)
+        q_ref = p.initial_joint_positions_rad
+        for c, name in enumerate(CYLINDER_NAMES):
+            j = c + 1
+
+            def terms(angle: float) -> tuple[float, float, float]:
+                qj = q_ref.copy()
+                qj[j] = angle
+                s, ds, sin_t = k.cylinders(qj, p.anchors_m, p.links_m, p.linkage_branch, p.ell_m, JOINT_AXES)
+                return s[c], ds[c], sin_t
+
+            vals = np.array([terms(a) for a in grid])
+            lo, hi = p.stroke_m[c]
+            inside = (vals[:, 0] >= lo) & (vals[:, 0] <= hi) & np.isfinite(vals[:, 0])
+            i0 = int(np.argmin(np.abs(grid - q_ref[j])))
+            if not inside[i0]:
+                raise ConfigError(f'{where}: initial_joint_positions_rad[{j}]: {q_ref[j]} gives a {name} '
+                                  f'cylinder length {terms(q_ref[j])[0]:.4f} m outside cylinders.stroke_m.'
+                                  f'{name} {p.stroke_m[c].tolist()}')
+            a, b = i0, i0
+            while a > 0 and inside[a - 1]:
+                a -= 1
+            while b < len(grid) - 1 and inside[b + 1]:
+                b += 1
+            if a == 0 or b == len(grid) - 1:
+                raise ConfigError(f'{where}: cylinders.stroke_m.{name}: the stroke range does not bound '
+                                  f'the {JOINT_NAMES[j]} joint within [-pi, pi]')
+            span = slice(max(a - 1, 0), b + 2)
+            lever = vals[span, 1]
+            if np.min(np.abs(lever)) < MIN_LEVER_M or np.ptp(np.sign(lever)) != 0:
+                raise ConfigError(f'{where}: cylinders.anchors_m: the {name} cylinder passes a singular '
+                                  f'position (ds/dq = 0) within its stroke range')
+            if c == 2:
+                links = vals[span, 2]
+                if not np.all(np.isfinite(links)) or np.min(np.abs(links)) < MIN_TRANSMISSION_SINE \
+                        or np.ptp(np.sign(links)) != 0:
+                    raise ConfigError(f'{where}: cylinders: the bucket four-bar does not close on one branch '
+                                      f'with a transmission angle sine >= {MIN_TRANSMISSION_SINE} over the '
+                                      'bucket stroke range (check anchors_m.A7, A8, side_link_m, '
+                                      'bucket_link_m, linkage_branch)')
+            for side, idx, target in ((0, a, lo if lever[0] > 0 else hi), (1, b, hi if lever[0] > 0 else lo)):
+                g0, g1 = (grid[idx - 1], grid[idx]) if side == 0 else (grid[idx], grid[idx + 1])
+                limits[j, side] = brentq(lambda x: terms(x)[0] - target, g0, g1, xtol=1e-12)
+        return limits
+
+    # -- dynamics --------------------------------------------------------------------------------------
+    def _terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return k.dynamics_terms(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), *self._args)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (n, n), kg m^2 / kg: the qdd terms of the generalized inertia forces (9), (40)."""
+        return self._terms(q, np.zeros(self.dof))[0]
+
+    def bias_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """h(q, qd) (n,): velocity-product inertia terms, gravity, soil foundation and end stops."""
+        return -self._terms(q, qd)[1]
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *,
+                         tip_force_n: np.ndarray | None = None) -> np.ndarray:
+        """tau (n,) with M qdd + h = tau + J_K^T F_K: the generalized actuator forces for a motion."""
+        m_mat, f, jk, _ = self._terms(q, qd)
+        tau = m_mat @ np.asarray(qdd, dtype=float) - f
+        if tip_force_n is not None:
+            tau -= jk.T @ np.asarray(tip_force_n, dtype=float)
+        return tau
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, *,
+                         tip_force_n: np.ndarray | None = None) -> np.ndarray:
+        """qdd (n,) from the state, the generalized actuator forces tau (n,) and the tip force (world, N)."""
+        m_mat, f, jk, _ = self._terms(q, qd)
+        rhs = f + np.asarray(tau, dtype=float)
+        if tip_force_n is not None:
+            rhs += jk.T @ np.asarray(tip_force_n, dtype=float)
+        return np.linalg.solve(m_mat, rhs)
+
+    def actuator_accelerations(self, q: np.ndarray, qd: np.ndarray, slew_torque_nm: float,
+                               cylinder_forces_n: np.ndarray, tip_force_n: np.ndarray) -> np.ndarray:
+        """qdd straight from the actuators, in one compiled call (the integrators' right-hand side)."""
+        act = np.empty(4)
+        act[0] = slew_torque_nm
+        act[1:] = cylinder_forces_n
+        return k.accelerations(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), act,
+                               np.asarray(tip_force_n, dtype=float), *self._args)
+
+    def generalized_actuator_forces(self, q: np.ndarray, slew_torque_nm: float,
+                                    cylinder_forces_n: np.ndarray) -> np.ndarray:
+        """tau (n,): Q_1,(M) = M_1 (14) and Q_{i+1},(hc) = F_i ds_i/dq_{i+1} (33); zero on chi."""
+        ds = self._cylinder_terms(q)[1]
+        tau = np.zeros(self.dof)
+        j0 = self.dof - 4
+        tau[j0] = slew_torque_nm
+        tau[j0 + 1:j0 + 4] = np.asarray(cylinder_forces_n, dtype=float) * ds
+        return tau
+
+    def actuator_forces(self, q: np.ndarray, tau_joints: np.ndarray) -> tuple[float, np.ndarray]:
+        """The slew torque (N m) and cylinder forces (N, positive extends) that give the joint torques
+        tau_joints (4,): the inverse of :meth:`generalized_actuator_forces` on the joints."""
+        ds = self._cylinder_terms(q)[1]
+        tau_joints = np.asarray(tau_joints, dtype=float)
+        return float(tau_joints[0]), tau_joints[1:4] / ds
+
+    def static_actuator_forces(self, q: np.ndarray) -> tuple[float, np.ndarray]:
+        """The actuator forces that hold the pose q at rest (the paper's t = 0 equilibrium forces)."""
+        tau = self.inverse_dynamics(q, np.zeros(self.dof), np.zeros(self.dof))
+        return self.actuator_forces(q, tau[self.joint_index])
+
+    # -- kinematics --------------------------------------------------------------------------------------
+    def _kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> tuple:
+        qd = np.zeros(self.dof) if qd is None else np.asarray(qd, dtype=float)
+        return k.kinematics(np.asarray(q, dtype=float), qd, self._mode, self.params.ell_m, self._com,
+                            JOINT_AXES)
+
+    def body_poses(self, q: np.ndarray) -> list[BodyPose]:
+        """World pose of each body frame: chassis (at C0), platform (O1), boom (O2), arm (O3), bucket (O4)."""
+        rot, r_o = self._kinematics(q)[:2]
+        return [BodyPose(name, rot[p], r_o[p]) for p, name in enumerate(BODY_NAMES)]
+
+    def bucket_tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """K's world position (m) and velocity (m/s), eq. (16), and the bucket's rotation A_{-1,4}."""
+        rot, r_o, _, omega, jw, jv = self._kinematics(q, qd)[:6]
+        tip = self.params.tip_m
+        position = r_o[4] + rot[4] @ tip
+        jk = rot[4] @ (jv[4] + np.cross(jw[4].T, tip - self._com[4]).T)
+        return position, jk @ np.asarray(qd, dtype=float), rot[4]
+
+    def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """dV_K/dqd (3, n) in the world frame, eq. (18)."""
+        return self._terms(q, np.zeros(self.dof))[2]
+
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> tuple[float, float, float]:
+        """(kinetic, gravitational, soil potential) energy in J; gravity's zero is z = 0 of Oxyz."""
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        m_mat = self.mass_matrix(q)
+        rot, _, r_c = self._kinematics(q)[:3]
+        first = 0 if self.foundation == 'deformable' else 1
+        gravity = float(self.params.gravity_m_s2 * np.sum(self._mass[first:] * r_c[first:, 2]))
+        f = self.params.foundation
+        soil = k.soil_foundation_forces(q, qd, self._mode, rot[0], f.contact_points_m, f.contact_stiffness_n_m,
+                                        f.contact_damping_n_s_m, f.ground_height_m, f.grip_stiffness,
+                                        f.grip_damping, f.linear_stiffness, f.linear_damping)[1]
+        return float(0.5 * qd @ m_mat @ qd), gravity, float(soil)
+
+    # -- states ----------------------------------------------------------------------------------------
+    def state_from_joints(self, joint_positions_rad: np.ndarray | None = None) -> np.ndarray:
+        """Generalized coordinates q (n,) for a joint pose: on the deformable foundation the chassis is
+        put where the soil holds it at rest under the static actuator forces."""
+        joints = (self.params.initial_joint_positions_rad if joint_positions_rad is None
+                  else np.asarray(joint_positions_rad, dtype=float))
+        if self.foundation == 'rigid':
+            return joints.copy()
+        from scipy.optimize import fsolve
+
+        def residual(chi: np.ndarray) -> np.ndarray:
+            q = np.concatenate([chi, joints])
+            return -self._terms(q, np.zeros(self.dof))[1][:6] * 1e-6
+
+        chi0 = np.zeros(6)
+        chi0[2] = -float(np.sum(self.params.mass_kg) * self.params.gravity_m_s2
+                         / max(np.sum(self.params.foundation.contact_stiffness_n_m), 1.0))
+        chi = fsolve(residual, chi0, xtol=1e-13)
+        q = np.concatenate([chi, joints])
+        if np.max(np.abs(residual(chi))) > 1e-6:
+            raise ConfigError(f'{self.params.source}: foundation: no static equilibrium found for the pose '
+                              f'{joints.tolist()} (the machine tips over?)')
+        return q
+
+    def to_urdf(self) -> str:
+        """The serial tree as URDF in REP 103 frames (see excavator_dynamics.urdf)."""
+        from .urdf import model_to_urdf
+        return model_to_urdf(self)
+
+
+def load_model(path: str | os.PathLike[str] | None = None, *, foundation: str = 'rigid',
+               soil_foundation: str = 'winkler') -> ExcavatorModel:
+    """Load a model file (None: the packaged ``config/excavator.yaml``) and build the model.
+
+    Args:
+        path: the YAML model file.
+        foundation: 'rigid' (4 DOF) or 'deformable' (10 DOF, Section 4).
+        soil_foundation: on the deformable foundation, 'winkler' (compression-only bed under the tracks)
+            or 'linear' (Pi = 1/2 chi^T K chi, D = 1/2 chid^T C chid).
+    Raises:
+        ConfigError: the file is unreadable or a field is missing, out of range or geometrically infeasible.
+    """
+    return ExcavatorModel(load_parameters(path), foundation=foundation, soil_foundation=soil_foundation)
+
+
+def without_damping(model: ExcavatorModel) -> ExcavatorModel:
+    """A copy of the model with the soil foundation's damping and the end-stop damping set to zero."""
+    p = model.params
+    f = replace(p.foundation, contact_damping_n_s_m=np.zeros_like(p.foundation.contact_damping_n_s_m),
+                grip_damping=np.zeros(2), linear_damping=np.zeros(6))
+    return ExcavatorModel(replace(p, foundation=f, end_stop_damping_n_s_m=0.0),
+                          foundation=model.foundation, soil_foundation=model.soil_foundation)
