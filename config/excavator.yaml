@@ -22,17 +22,17 @@ bodies:
     # paper I_C2xi2 = 14250.6; the other two: a slender 0.5 x 0.6 m section, principal axes along the frame
     inertia_kg_m2: [[14250.6, 0.0, 0.0], [0.0, 80.0, 0.0], [0.0, 0.0, 14236.0]]
     ell_m: [0.0, 5.16, 0.0]     # O2 O3, paper l2 = 5.16 m, along eta at q2 = 0
-    com_m: [0.0, 2.62127, 0.68778]    # O2 C2, paper l_C2 = 2.71 m at 0.2566 rad above eta2 (banana boom)
+    com_m: [0.0, 2.621270439, 0.687779969]    # O2 C2, paper l_C2 = 2.71 m at 0.2566 rad above eta2 (banana boom)
   arm:                          # V3
     mass_kg: 735.0              # paper
     inertia_kg_m2: [[727.7, 0.0, 0.0], [0.0, 17.3, 0.0], [0.0, 0.0, 720.0]]   # paper I_C3xi3 = 727.7
     ell_m: [0.0, 2.59, 0.0]     # O3 O4, paper l3 = 2.59 m
-    com_m: [0.0, 0.60513, 0.20836]    # O3 C3, paper l_C3 = 0.64 m at 0.3316 rad above eta3
+    com_m: [0.0, 0.605134505, 0.20835602]    # O3 C3, paper l_C3 = 0.64 m at 0.3316 rad above eta3
   bucket:                       # V4
     mass_kg: 432.0              # paper
     inertia_kg_m2: [[224.6, 0.0, 0.0], [0.0, 150.0, 0.0], [0.0, 0.0, 160.0]]  # paper I_C4xi4 = 224.6
-    com_m: [0.0, 0.6001, -0.24977]    # O4 C4, paper l_C4 = 0.65 m at 0.3944 rad below eta4
-    tip_m: [0.0, 1.0977, -0.75097]    # O4 K, paper O4K = 1.33 m, at 0.6 rad below eta4 (bucket open at q4 = 0)
+    com_m: [0.0, 0.600097734, -0.249765309]    # O4 C4, paper l_C4 = 0.65 m at 0.3944 rad below eta4
+    tip_m: [0.0, 1.097696368, -0.75097449]    # O4 K, paper O4K = 1.33 m, at 0.6 rad below eta4 (bucket open at q4 = 0)
     width_m: 1.0                # cutting-edge width of a 0.9 m^3 bucket
     theta_b_rad: 1.0            # bucket bottom to eta4 (Fig. 2): the bottom is near-tangent to the tip's circle
     delta_rad: 0.1              # paper: 0.1 <= delta <= 0.45, "often 0.1"
@@ -40,13 +40,13 @@ bodies:
 cylinders:
   # One equivalent cylinder per function in the symmetry plane (a real boom has two side by side).
   anchors_m:
-    A1: [0.0, 0.01347, -0.69905]   # platform; O2A1 = p1 = 0.7 at -1.623 rad
-    A2: [0.0, 2.65598, -0.53839]   # boom; O2A2 = p2 = 2.71 at -0.2 rad, delta1 = 1.423 between them
-    A3: [0.0, 2.44705, 0.69273]    # boom; O3A3 = p3 = 2.8 at pi - 0.25 rad
-    A4: [0.0, -0.74606, 0.1905]    # arm; O3A4 = p4 = 0.77 on O3A3 at q3 = 0 (delta2 = 0)
-    A5: [0.0, 0.33354, 0.47367]    # arm; A8A5 = p5 = 1.93, delta3 = 0.1222 from the line O4A8
-    A7: [0.0, -0.12488, 0.34297]   # bucket; O4A7 = p7 = 0.365 at gamma4 = 1.92 rad
-    A8: [0.0, 2.21407, 0.0395]     # arm; O4A8 = p8 = 0.378 at pi - gamma3, gamma3 = 0.1047
+    A1: [0.0, 0.013474024, -0.699046388]   # platform; O2A1 = p1 = 0.7 at -1.623 rad
+    A2: [0.0, 2.655980426, -0.538393886]   # boom; O2A2 = p2 = 2.71 at -0.2 rad, delta1 = 1.423 between them
+    A3: [0.0, 2.447045219, 0.692731086]    # boom; O3A3 = p3 = 2.8 at pi - 0.25 rad
+    A4: [0.0, -0.746062565, 0.190501049]    # arm; O3A4 = p4 = 0.77 on O3A3 at q3 = 0 (delta2 = 0)
+    A5: [0.0, 0.346467654, 0.472314787]    # arm; A8A5 = p5 = 1.93, delta3 = 0.1222 from the line O4A8
+    A7: [0.0, -0.129332568, 0.355185989]   # bucket; O4A7 = p8 = 0.378 at gamma4 = 1.92 rad
+    A8: [0.0, 2.226998755, 0.038145718]      # arm; O4A8 = p7 = 0.365 at pi - gamma3, gamma3 = 0.1047
   side_link_m: 0.5              # p6 = |A8 A6|, paper
   bucket_link_m: 0.5            # p9 = |A7 A6|, paper
   linkage_branch: 1             # A6 on the left of A8 -> A7 (above the arm), the usual assembly
@@ -55,8 +55,8 @@ cylinders:
     arm: [2.06, 3.45]
     bucket: [1.50, 2.345]
   end_stop:
-    stiffness_n_m: 5.0e7
-    damping_n_s_m: 1.0e6
+    stiffness_n_m: 2.0e8         # along the cylinder; acts on its joint through (ds/dq)^2 at the limit
+    damping_n_s_m: 5.0e6         # damping ratio 0.4 (boom) to 2 (bucket) at the stops
 
 initial_joint_positions_rad: [0.0, -0.1744, 0.436, 0.0]   # the paper's digging pose at t = 0
 

@@ -12,13 +12,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit as _njit
 
 RIGID = 0
 WINKLER = 1
 LINEAR = 2
 
 _CACHE = True
+
+
+def njit(**options):
+    """numba.njit with IEEE division (inf/nan, no ZeroDivisionError checks in the hot loops)."""
+    return _njit(error_model='numpy', **options)
 
 
 @njit(cache=_CACHE, inline='always')
@@ -199,7 +204,7 @@ def four_bar(q4, anchors, links, branch, ell3, e4):
     side, link = links[0], links[1]                    # |A8 A6| (p6) and |A7 A6| (p9)
     along = (side * side - link * link + p * p) / (2.0 * p)
     h2 = side * side - along * along
-    h = math.sqrt(h2) if h2 > 0.0 else 0.0
+    h = math.sqrt(h2) if h2 > 0.0 else math.nan      # nan: the four-bar cannot close here
     uy, uz = dy / p, dz / p
     a6 = np.empty(3)
     a6[0] = a8[0]
@@ -298,26 +303,34 @@ def soil_foundation_forces(q, qd, mode, rot0, contact_pts, contact_k, contact_c,
 
 
 @njit(cache=_CACHE)
-def end_stop_forces(s, sd, stroke, stop_k, stop_c):
-    """Cylinder end stops: a stiff, damped contact beyond the stroke limits, along each cylinder (N)."""
-    f = np.zeros(3)
+def end_stop_torques(qj, qdj, stop_q, stop_k, stop_c):
+    """Cylinder end stops as a stiff, damped contact on the joint each cylinder drives (N m).
+
+    stop_q (3, 2) holds the joint angles at which cylinders 1..3 reach their stroke limits, stop_k and
+    stop_c (3, 2) the contact's stiffness and damping there: the cylinder's stiffness times (ds/dq)^2
+    at the limit. Acting on the joint rather than along the cylinder keeps the stop stiff up to and past
+    the singular position (ds/dq = 0) that lies beyond each stroke limit.
+    """
+    tau = np.zeros(3)
     for c in range(3):
-        over = s[c] - stroke[c, 1]
-        under = stroke[c, 0] - s[c]
-        if over > 0.0:
-            f[c] = min(0.0, -stop_k * over - stop_c * sd[c])
-        elif under > 0.0:
-            f[c] = max(0.0, stop_k * under - stop_c * sd[c])
-    return f
+        q = qj[c + 1]
+        qd = qdj[c + 1]
+        under = stop_q[c, 0] - q
+        over = q - stop_q[c, 1]
+        if under > 0.0:
+            tau[c] = max(0.0, stop_k[c, 0] * under - stop_c[c, 0] * qd)
+        elif over > 0.0:
+            tau[c] = min(0.0, -stop_k[c, 1] * over - stop_c[c, 1] * qd)
+    return tau
 
 
 @njit(cache=_CACHE)
 def dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                   anchors, links, branch, stroke, stop_k, stop_c,
+                   anchors, links, branch, stop_q, stop_k, stop_c,
                    contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
     """Mass matrix M and passive forcing f_p of Kane's equations (8), (38): M qdd = f_p + tau.
 
-    f_p = Q_g (13), (39) + soil foundation forces (39) + end-stop forces through ds/dq (33), minus the
+    f_p = Q_g (13), (39) + soil foundation forces (39) + the cylinder end stops, minus the
     velocity-product part of the generalized inertia forces (9), (40). Also returns the tip Jacobian
     dV_K/dqd in the world frame (eqs. (16)-(18)) and ds/dq (3,) for the actuator map (33).
     """
@@ -356,13 +369,10 @@ def dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
     soil, _ = soil_foundation_forces(q, qd, mode, rot[0], contact_pts, contact_k, contact_c, ground_z,
                                      grip_k, grip_c, lin_k, lin_c)
     f += soil
-    s, ds, _ = cylinders(q[j0:], anchors, links, branch, ell, axes)
-    sd = np.empty(3)
+    _, ds, _ = cylinders(q[j0:], anchors, links, branch, ell, axes)
+    stops = end_stop_torques(q[j0:], qd[j0:], stop_q, stop_k, stop_c)
     for c in range(3):
-        sd[c] = ds[c] * qd[j0 + c + 1]
-    stops = end_stop_forces(s, sd, stroke, stop_k, stop_c)
-    for c in range(3):
-        f[j0 + c + 1] += stops[c] * ds[c]                                  # eq. (33)
+        f[j0 + c + 1] += stops[c]
     jk = np.empty((3, n))                                                  # eq. (18), world frame
     r0, r1, r2 = tip[0] - ell_c[4, 0], tip[1] - ell_c[4, 1], tip[2] - ell_c[4, 2]
     for kk in range(n):
@@ -402,14 +412,14 @@ def cholesky_solve(a, b):
 
 @njit(cache=_CACHE)
 def accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                  anchors, links, branch, stroke, stop_k, stop_c,
+                  anchors, links, branch, stop_q, stop_k, stop_c,
                   contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
     """Forward dynamics qdd from the actuators (slew torque N m, three cylinder forces N) and the
     digging resistance at K (world frame, N): the right-hand side the integrators evaluate."""
     n = q.shape[0]
     j0 = n - 4
     m_mat, f, jk, ds = dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                                      anchors, links, branch, stroke, stop_k, stop_c,
+                                      anchors, links, branch, stop_q, stop_k, stop_c,
                                       contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c,
                                       lin_k, lin_c)
     f[j0] += actuators[0]                                                  # eq. (14)
@@ -422,7 +432,7 @@ def accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell
 
 @njit(cache=_CACHE)
 def rk4_steps(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-              tip, anchors, links, branch, stroke, stop_k, stop_c,
+              tip, anchors, links, branch, stop_q, stop_k, stop_c,
               contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
     """Classical fourth-order Runge-Kutta, `steps` fixed steps of dt seconds with constant inputs."""
     q = q.copy()
@@ -430,23 +440,55 @@ def rk4_steps(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inert
     for _ in range(steps):
         k1q = qd
         k1v = accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            tip, anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k,
                             contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
         q2 = q + 0.5 * dt * k1q
         k2q = qd + 0.5 * dt * k1v
         k2v = accelerations(q2, k2q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            tip, anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k,
                             contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
         q3 = q + 0.5 * dt * k2q
         k3q = qd + 0.5 * dt * k2v
         k3v = accelerations(q3, k3q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            tip, anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k,
                             contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
         q4 = q + dt * k3q
         k4q = qd + dt * k3v
         k4v = accelerations(q4, k4q, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-                            tip, anchors, links, branch, stroke, stop_k, stop_c, contact_pts, contact_k,
+                            tip, anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k,
                             contact_c, ground_z, grip_k, grip_c, lin_k, lin_c)
         q = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
         qd = qd + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     return q, qd
+
+
+@njit(cache=_CACHE)
+def tip_state(q, qd, mode, ell, ell_c, axes, tip):
+    """K's world position and velocity (eq. (16)) and the bucket's rotation A_{-1,4}, in one call."""
+    rot, r_o, _, omega, _, jv, _, _ = kinematics(q, qd, mode, ell, ell_c, axes)
+    r = rot[4]
+    p0, p1, p2 = _mv(r, tip[0], tip[1], tip[2])
+    position = np.array((r_o[4, 0] + p0, r_o[4, 1] + p1, r_o[4, 2] + p2))
+    n = q.shape[0]
+    v = np.zeros(3)                                    # V_C4^(4) = jv_4 qd, then eq. (16)
+    for kk in range(n):
+        for c in range(3):
+            v[c] += jv[4, c, kk] * qd[kk]
+    x0, x1, x2 = _c3(omega[4, 0], omega[4, 1], omega[4, 2],
+                     tip[0] - ell_c[4, 0], tip[1] - ell_c[4, 1], tip[2] - ell_c[4, 2])
+    w0, w1, w2 = _mv(r, v[0] + x0, v[1] + x1, v[2] + x2)
+    return position, np.array((w0, w1, w2)), r
+
+
+@njit(cache=_CACHE)
+def repeat_accelerations(count, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
+                         tip, anchors, links, branch, stop_q, stop_k, stop_c,
+                         contact_pts, contact_k, contact_c, ground_z, grip_k, grip_c, lin_k, lin_c):
+    """`count` evaluations of :func:`accelerations` in compiled code, for the benchmark."""
+    acc = 0.0
+    for _ in range(count):
+        qdd = accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                            anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
+                            ground_z, grip_k, grip_c, lin_k, lin_c)
+        acc += qdd[0]
+    return acc

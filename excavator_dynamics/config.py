@@ -100,9 +100,9 @@ class Fields:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
             raise self.fail(key, f'must be a finite number, got {value!r}')
         if low is not None and (value <= low if strict else value < low):
-            raise self.fail(key, f'must be {">" if strict else ">="} {low}, got {value}')
+            raise self.fail(key, f'must be {">" if strict else ">="} {low:g}, got {value}')
         if high is not None and value > high:
-            raise self.fail(key, f'must be <= {high}, got {value}')
+            raise self.fail(key, f'must be <= {high:g}, got {value}')
         return float(value)
 
     def vector(self, key: str, shape: tuple[int, ...]) -> np.ndarray:

@@ -37,6 +37,17 @@ MIN_TRANSMISSION_SINE = 0.1     # the four-bar's transmission angle stays within
 MIN_LEVER_M = 0.02              # |ds/dq| at least this over a cylinder's joint range
 
 
+class Energy(NamedTuple):
+    kinetic_j: float
+    gravity_j: float
+    soil_j: float
+    end_stop_j: float
+
+    @property
+    def total_j(self) -> float:
+        return self.kinetic_j + self.gravity_j + self.soil_j + self.end_stop_j
+
+
 class BodyPose(NamedTuple):
     name: str
     rotation: np.ndarray            # (3, 3) body frame -> world
@@ -68,18 +79,17 @@ class ExcavatorModel:
         self._com = params.com_m.copy()
         self.payload_mass_kg = 0.0
         self.payload_centre_m = np.zeros(3)
-        f = params.foundation
+        self.joint_limits_rad = self._joint_limits()
+        self._stop_q, self._stop_k, self._stop_c = self._end_stops()
         self._args: tuple = ()
         self._pack()
-        self._ground = f.ground_height_m
-        self.joint_limits_rad = self._joint_limits()
 
     # -- parameters handed to the kernels ------------------------------------------------------------
     def _pack(self) -> None:
         p, f = self.params, self.params.foundation
         self._args = (self._mode, p.gravity_m_s2, self._mass, self._inertia, p.ell_m, self._com, JOINT_AXES,
-                      p.tip_m, p.anchors_m, p.links_m, p.linkage_branch, p.stroke_m,
-                      p.end_stop_stiffness_n_m, p.end_stop_damping_n_s_m, f.contact_points_m,
+                      p.tip_m, p.anchors_m, p.links_m, p.linkage_branch, self._stop_q, self._stop_k,
+                      self._stop_c, f.contact_points_m,
                       f.contact_stiffness_n_m, f.contact_damping_n_s_m, f.ground_height_m,
                       f.grip_stiffness, f.grip_damping, f.linear_stiffness, f.linear_damping)
 
@@ -121,6 +131,29 @@ class ExcavatorModel:
             jac[c, j0 + c + 1] = ds[c]
         return jac
 
+    def linkage_parameters(self) -> dict[str, float]:
+        """The paper's planar linkage parameters derived from the 3-D anchors (Figs. 3-6, Section 5):
+        p1..p9 (m), delta1..delta3 (rad) and gamma3 + gamma4 (rad), all at q = 0."""
+        p = self.params
+        a = p.anchors_m
+        ell = p.ell_m
+
+        def angle(u: np.ndarray, v: np.ndarray) -> float:
+            return float(np.arccos(np.clip(u @ v / np.linalg.norm(u) / np.linalg.norm(v), -1.0, 1.0)))
+
+        o2a1, o2a2 = a[0] - ell[1], a[1]          # frame 1 (O2 = l1) and frame 2, parallel at q = 0
+        o3a3, o3a4 = a[2] - ell[2], a[3]
+        o4a8, o4a7 = a[7] - ell[3], a[6]
+        a8a5 = a[4] - a[7]
+        return {
+            'p1': float(np.linalg.norm(o2a1)), 'p2': float(np.linalg.norm(o2a2)),
+            'p3': float(np.linalg.norm(o3a3)), 'p4': float(np.linalg.norm(o3a4)),
+            'p5': float(np.linalg.norm(a8a5)), 'p6': float(p.links_m[0]), 'p7': float(np.linalg.norm(o4a8)),
+            'p8': float(np.linalg.norm(o4a7)), 'p9': float(p.links_m[1]),
+            'delta1': angle(o2a1, o2a2), 'delta2': angle(o3a3, o3a4), 'delta3': angle(a8a5, o4a8),
+            'gamma3_plus_gamma4': float(np.pi - angle(o4a8, o4a7)),
+        }
+
     def _joint_limits(self) -> np.ndarray:
         """Joint ranges the stroke limits allow, checked free of singular positions (raises ConfigError)."""
         p = self.params
@@ -141,6 +174,9 @@ class ExcavatorModel:
             lo, hi = p.stroke_m[c]
             inside = (vals[:, 0] >= lo) & (vals[:, 0] <= hi) & np.isfinite(vals[:, 0])
             i0 = int(np.argmin(np.abs(grid - q_ref[j])))
+            if c == 2 and not np.isfinite(vals[i0, 0]):
+                raise ConfigError(f'{where}: cylinders: the bucket four-bar does not close at the initial pose '
+                                  '(check anchors_m.A7, A8, side_link_m, bucket_link_m)')
             if not inside[i0]:
                 raise ConfigError(f'{where}: initial_joint_positions_rad[{j}]: {q_ref[j]} gives a {name} '
                                   f'cylinder length {terms(q_ref[j])[0]:.4f} m outside cylinders.stroke_m.'
@@ -154,10 +190,6 @@ class ExcavatorModel:
                 raise ConfigError(f'{where}: cylinders.stroke_m.{name}: the stroke range does not bound '
                                   f'the {JOINT_NAMES[j]} joint within [-pi, pi]')
             span = slice(max(a - 1, 0), b + 2)
-            lever = vals[span, 1]
-            if np.min(np.abs(lever)) < MIN_LEVER_M or np.ptp(np.sign(lever)) != 0:
-                raise ConfigError(f'{where}: cylinders.anchors_m: the {name} cylinder passes a singular '
-                                  f'position (ds/dq = 0) within its stroke range')
             if c == 2:
                 links = vals[span, 2]
                 if not np.all(np.isfinite(links)) or np.min(np.abs(links)) < MIN_TRANSMISSION_SINE \
@@ -166,10 +198,28 @@ class ExcavatorModel:
                                       f'with a transmission angle sine >= {MIN_TRANSMISSION_SINE} over the '
                                       'bucket stroke range (check anchors_m.A7, A8, side_link_m, '
                                       'bucket_link_m, linkage_branch)')
+            lever = vals[span, 1]
+            if np.min(np.abs(lever)) < MIN_LEVER_M or np.ptp(np.sign(lever)) != 0:
+                raise ConfigError(f'{where}: cylinders.anchors_m: the {name} cylinder passes a singular '
+                                  f'position (ds/dq = 0) within its stroke range')
             for side, idx, target in ((0, a, lo if lever[0] > 0 else hi), (1, b, hi if lever[0] > 0 else lo)):
                 g0, g1 = (grid[idx - 1], grid[idx]) if side == 0 else (grid[idx], grid[idx + 1])
                 limits[j, side] = brentq(lambda x: terms(x)[0] - target, g0, g1, xtol=1e-12)
         return limits
+
+    def _end_stops(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The end stops on the joints: the joint angles at the stroke limits and the cylinder's stiffness
+        (N/m) and damping (N s/m) mapped through (ds/dq)^2 there (N m/rad, N m s/rad)."""
+        p = self.params
+        stop_q = self.joint_limits_rad[1:].copy()
+        lever2 = np.empty((3, 2))
+        for c in range(3):
+            for side in range(2):
+                qj = p.initial_joint_positions_rad.copy()
+                qj[c + 1] = stop_q[c, side]
+                ds = k.cylinders(qj, p.anchors_m, p.links_m, p.linkage_branch, p.ell_m, JOINT_AXES)[1]
+                lever2[c, side] = ds[c] ** 2
+        return stop_q, p.end_stop_stiffness_n_m * lever2, p.end_stop_damping_n_s_m * lever2
 
     # -- dynamics --------------------------------------------------------------------------------------
     def _terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -245,18 +295,16 @@ class ExcavatorModel:
 
     def bucket_tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """K's world position (m) and velocity (m/s), eq. (16), and the bucket's rotation A_{-1,4}."""
-        rot, r_o, _, omega, jw, jv = self._kinematics(q, qd)[:6]
-        tip = self.params.tip_m
-        position = r_o[4] + rot[4] @ tip
-        jk = rot[4] @ (jv[4] + np.cross(jw[4].T, tip - self._com[4]).T)
-        return position, jk @ np.asarray(qd, dtype=float), rot[4]
+        return k.tip_state(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), self._mode,
+                           self.params.ell_m, self._com, JOINT_AXES, self.params.tip_m)
 
     def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
         """dV_K/dqd (3, n) in the world frame, eq. (18)."""
         return self._terms(q, np.zeros(self.dof))[2]
 
-    def energy(self, q: np.ndarray, qd: np.ndarray) -> tuple[float, float, float]:
-        """(kinetic, gravitational, soil potential) energy in J; gravity's zero is z = 0 of Oxyz."""
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> Energy:
+        """Kinetic energy and the potentials of gravity (zero at z = 0 of Oxyz), the soil foundation and
+        the cylinder end stops, in J."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         m_mat = self.mass_matrix(q)
@@ -267,7 +315,11 @@ class ExcavatorModel:
         soil = k.soil_foundation_forces(q, qd, self._mode, rot[0], f.contact_points_m, f.contact_stiffness_n_m,
                                         f.contact_damping_n_s_m, f.ground_height_m, f.grip_stiffness,
                                         f.grip_damping, f.linear_stiffness, f.linear_damping)[1]
-        return float(0.5 * qd @ m_mat @ qd), gravity, float(soil)
+        joints = q[self.joint_index][1:]
+        under = np.maximum(self._stop_q[:, 0] - joints, 0.0)
+        over = np.maximum(joints - self._stop_q[:, 1], 0.0)
+        stops = 0.5 * float(self._stop_k[:, 0] @ under**2 + self._stop_k[:, 1] @ over**2)
+        return Energy(float(0.5 * qd @ m_mat @ qd), gravity, float(soil), stops)
 
     # -- states ----------------------------------------------------------------------------------------
     def state_from_joints(self, joint_positions_rad: np.ndarray | None = None) -> np.ndarray:
@@ -277,7 +329,7 @@ class ExcavatorModel:
                   else np.asarray(joint_positions_rad, dtype=float))
         if self.foundation == 'rigid':
             return joints.copy()
-        from scipy.optimize import fsolve
+        from scipy.optimize import root
 
         def residual(chi: np.ndarray) -> np.ndarray:
             q = np.concatenate([chi, joints])
@@ -286,7 +338,7 @@ class ExcavatorModel:
         chi0 = np.zeros(6)
         chi0[2] = -float(np.sum(self.params.mass_kg) * self.params.gravity_m_s2
                          / max(np.sum(self.params.foundation.contact_stiffness_n_m), 1.0))
-        chi = fsolve(residual, chi0, xtol=1e-13)
+        chi = root(residual, chi0, method='hybr', options={'xtol': 1e-13}).x
         q = np.concatenate([chi, joints])
         if np.max(np.abs(residual(chi))) > 1e-6:
             raise ConfigError(f'{self.params.source}: foundation: no static equilibrium found for the pose '

@@ -1,0 +1,81 @@
+"""`excavator`: the command line. Each subcommand imports what it needs when it runs."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .config import ConfigError
+
+
+def _model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--model', metavar='YAML', help='model file (default: the packaged config/excavator.yaml)')
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    from . import paper
+    from .model import load_model
+
+    result = paper.run(load_model(args.model), samples=args.samples)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paper.write_csv(result, out / 'paper_example.csv')
+    print(f'wrote {out / "paper_example.csv"}')
+    try:
+        paper.plot(result, out / 'paper_example.png')
+        print(f'wrote {out / "paper_example.png"}')
+    except ImportError:
+        print('matplotlib is not installed (pip install excavator_dynamics[plot]): no PNG')
+    f = result.cylinder_forces_n / 1e3
+    for c, name in enumerate(('HC1 boom', 'HC2 arm', 'HC3 bucket')):
+        print(f'  {name:10s}: {f[0, c]:8.2f} kN at t = 0, range [{f[:, c].min():8.2f}, {f[:, c].max():8.2f}] kN')
+    return 0
+
+
+def cmd_urdf(args: argparse.Namespace) -> int:
+    from .model import load_model
+
+    text = load_model(args.model).to_urdf()
+    if args.out:
+        Path(args.out).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+
+    bench.main(rate_hz=args.rate_hz)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='excavator', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    p = sub.add_parser('paper', help="the paper's Section 5 digging example: CSV (and PNG) of Figs. 7-10")
+    _model_args(p)
+    p.add_argument('--out', default='out', help='output folder (default: out)')
+    p.add_argument('--samples', type=int, default=301, help='time samples over 0-3 s (default: 301)')
+    p.set_defaults(func=cmd_paper)
+    p = sub.add_parser('urdf', help='the model as URDF (REP 103 frames)')
+    _model_args(p)
+    p.add_argument('--out', '-o', help='file to write (default: standard output)')
+    p.set_defaults(func=cmd_urdf)
+    p = sub.add_parser('bench', help='print the speed of the dynamics')
+    p.add_argument('--rate-hz', type=float, default=1000.0, help='physics rate (default: 1000)')
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f'excavator: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,237 @@
+"""The dynamics core against independent references: Pinocchio, scipy's rotations, finite differences,
+energy, power and statics."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from excavator_dynamics import _kernel as k
+from excavator_dynamics import load_model
+from excavator_dynamics.integrators import integrate, rk4
+from excavator_dynamics.model import without_damping
+
+RNG = np.random.default_rng(20140324)
+
+
+@pytest.fixture(scope='module')
+def rigid():
+    return load_model()
+
+
+@pytest.fixture(scope='module')
+def deformable():
+    return load_model(foundation='deformable')
+
+
+def random_joints(model, rng, margin=0.02):
+    lim = model.joint_limits_rad.copy()
+    lim[0] = [-np.pi, np.pi]
+    return rng.uniform(lim[:, 0] + margin, lim[:, 1] - margin)
+
+
+def random_state(model, rng):
+    q = model.state_from_joints(random_joints(model, rng)) if model.dof == 4 else None
+    if q is None:
+        q = np.concatenate([rng.normal(scale=[0.02, 0.02, 0.01, 0.02, 0.02, 0.05]), random_joints(model, rng)])
+    return q, rng.normal(size=model.dof), rng.normal(size=model.dof)
+
+
+def test_rigid_model_matches_pinocchio_on_the_exported_urdf(rigid):
+    pin = pytest.importorskip('pinocchio')
+    pm = pin.buildModelFromXML(rigid.to_urdf())
+    data = pm.createData()
+    assert pm.nv == 4
+    for _ in range(120):
+        q, qd, qdd = random_state(rigid, RNG)
+        qp = np.r_[np.cos(q[0]), np.sin(q[0]), q[1:]]      # the continuous slew joint is (cos, sin) in pin
+        m_pin = pin.crba(pm, data, qp)
+        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        m_ours = rigid.mass_matrix(q)
+        np.testing.assert_allclose(m_ours, m_pin, rtol=0, atol=1e-9 * np.abs(m_pin).max())
+        tau_pin = pin.rnea(pm, data, qp, qd, qdd)
+        tau = rigid.inverse_dynamics(q, qd, qdd)
+        np.testing.assert_allclose(tau, tau_pin, rtol=0, atol=1e-9 * np.abs(tau_pin).max())
+        tau_in = RNG.normal(scale=1e4, size=4)
+        qdd_pin = pin.aba(pm, data, qp, qd, tau_in)
+        np.testing.assert_allclose(rigid.forward_dynamics(q, qd, tau_in), qdd_pin, rtol=0,
+                                   atol=1e-9 * np.abs(qdd_pin).max())
+
+
+def test_bryant_matrix_is_scipys_xyz_intrinsic_rotation():
+    for _ in range(50):
+        phi = RNG.uniform(-1.5, 1.5, size=3)
+        np.testing.assert_allclose(k.bryant(phi), Rotation.from_euler('XYZ', phi).as_matrix(), atol=1e-14)
+
+
+def test_chassis_angular_velocity_is_the_derivative_of_its_rotation(deformable):
+    """eq. (35): ~omega_0^(0) = A^T dA/dt, checked by central differences of eq. (34)."""
+    for _ in range(20):
+        phi, phid = RNG.uniform(-1, 1, 3), RNG.normal(size=3)
+        h = 1e-6
+        a_dot = (k.bryant(phi + h * phid) - k.bryant(phi - h * phid)) / (2 * h)
+        w = k.bryant(phi).T @ a_dot
+        e_mat, _ = k.bryant_rate_matrix(phi, phid)
+        np.testing.assert_allclose([w[2, 1], w[0, 2], w[1, 0]], e_mat @ phid, atol=1e-8)
+
+
+def test_deformable_mass_matrix_matches_kinetic_energy_from_finite_differences(deformable):
+    """Independent of the recursion: T = 1/2 sum m v_C^2 + 1/2 omega^T I omega from positions and
+    rotations differentiated numerically, against 1/2 qd^T M qd."""
+    m = deformable
+    for _ in range(10):
+        q, qd, _ = random_state(m, RNG)
+        h = 1e-6
+        rot, _, r_c = m._kinematics(q)[:3]
+        rot_p, _, rc_p = m._kinematics(q + h * qd)[:3]
+        rot_m, _, rc_m = m._kinematics(q - h * qd)[:3]
+        energy = 0.0
+        for p in range(5):
+            v = (rc_p[p] - rc_m[p]) / (2 * h)
+            w_skew = rot[p].T @ (rot_p[p] - rot_m[p]) / (2 * h)
+            w = np.array([w_skew[2, 1], w_skew[0, 2], w_skew[1, 0]])
+            energy += 0.5 * m._mass[p] * v @ v + 0.5 * w @ m._inertia[p] @ w
+        assert energy == pytest.approx(0.5 * qd @ m.mass_matrix(q) @ qd, rel=1e-7)
+
+
+@pytest.mark.parametrize('soil_foundation', ['winkler', 'linear'])
+def test_deformable_model_without_damping_conserves_energy(soil_foundation):
+    """No inputs: the front falls onto its end stops and the chassis rocks on the soil; 5 s, tight tolerances."""
+    m = without_damping(load_model(foundation='deformable', soil_foundation=soil_foundation))
+    q0 = m.state_from_joints()
+    none = lambda t, q, qd: (0.0, np.zeros(3), np.zeros(3))  # noqa: E731
+    _, qs, qds = integrate(m, q0, np.zeros(10), (0.0, 5.0), none, t_eval_s=np.linspace(0, 5, 201),
+                           rtol=1e-12, atol=1e-12)
+    energies = [m.energy(q, qd) for q, qd in zip(qs, qds)]
+    total = np.array([e.total_j for e in energies])
+    assert max(e.kinetic_j for e in energies) > 1e4          # it really moved
+    assert max(e.end_stop_j for e in energies) > 1e3          # and hit the stops
+    assert np.abs(total - total[0]).max() <= 1e-8 * abs(total[0])
+
+
+def test_deformable_model_with_damping_never_gains_energy(deformable):
+    q0 = deformable.state_from_joints()
+    none = lambda t, q, qd: (0.0, np.zeros(3), np.zeros(3))  # noqa: E731
+    _, qs, qds = integrate(deformable, q0, np.zeros(10), (0.0, 2.0), none, t_eval_s=np.linspace(0, 2, 401),
+                           rtol=1e-11, atol=1e-11)
+    total = np.array([deformable.energy(q, qd).total_j for q, qd in zip(qs, qds)])
+    assert total[-1] < total[0] - 1e3
+    assert np.all(np.diff(total) <= 1e-9 * abs(total[0]))
+
+
+def test_cylinder_jacobian_matches_central_differences(deformable):
+    for _ in range(50):
+        q, _, _ = random_state(deformable, RNG)
+        jac = deformable.cylinder_jacobian(q)
+        h = 1e-6
+        numeric = np.empty((3, 10))
+        for i in range(10):
+            dq = np.zeros(10)
+            dq[i] = h
+            numeric[:, i] = (deformable.cylinder_lengths(q + dq) - deformable.cylinder_lengths(q - dq)) / (2 * h)
+        np.testing.assert_allclose(jac, numeric, rtol=0, atol=1e-7)
+
+
+def test_cylinder_power_equals_generalized_power(deformable):
+    """Virtual work (32): sum F s_dot = tau . q_dot."""
+    for _ in range(50):
+        q, qd, _ = random_state(deformable, RNG)
+        forces, slew = RNG.normal(scale=1e5, size=3), RNG.normal(scale=1e4)
+        tau = deformable.generalized_actuator_forces(q, slew, forces)
+        s_dot = deformable.cylinder_jacobian(q) @ qd
+        assert tau @ qd == pytest.approx(forces @ s_dot + slew * qd[6], rel=1e-12, abs=1e-6)
+
+
+def test_tip_jacobian_matches_finite_differences_of_the_tip_position(deformable):
+    for _ in range(20):
+        q, qd, _ = random_state(deformable, RNG)
+        h = 1e-6
+        v_num = (deformable.bucket_tip(q + h * qd, qd)[0] - deformable.bucket_tip(q - h * qd, qd)[0]) / (2 * h)
+        np.testing.assert_allclose(deformable.bucket_tip(q, qd)[1], v_num, atol=1e-7)
+        np.testing.assert_allclose(deformable.tip_jacobian(q) @ qd, v_num, atol=1e-7)
+
+
+def test_tip_force_enters_as_its_virtual_work(rigid):
+    """eq. (17): a force at K is equivalent to tau = J_K^T F."""
+    for _ in range(20):
+        q, qd, _ = random_state(rigid, RNG)
+        force = RNG.normal(scale=2e4, size=3)
+        tau = RNG.normal(scale=1e4, size=4)
+        a = rigid.forward_dynamics(q, qd, tau, tip_force_n=force)
+        b = rigid.forward_dynamics(q, qd, tau + rigid.tip_jacobian(q).T @ force)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
+def test_static_forces_hold_the_pose(foundation):
+    model = load_model(foundation=foundation)
+    for _ in range(20):
+        q = model.state_from_joints(random_joints(model, RNG, margin=0.05))
+        slew, forces = model.static_actuator_forces(q)
+        tau = model.generalized_actuator_forces(q, slew, forces)
+        qdd = model.forward_dynamics(q, np.zeros(model.dof), tau)
+        assert np.abs(qdd).max() < 1e-9
+
+
+def test_deformable_rest_state_sinks_by_the_weight_over_the_bed_stiffness(deformable):
+    q = deformable.state_from_joints()
+    f = deformable.params.foundation
+    weight = deformable.params.mass_kg.sum() * deformable.params.gravity_m_s2
+    sink_mean = f.ground_height_m - np.mean([(k.bryant(q[3:6]) @ r)[2] + q[2] for r in f.contact_points_m])
+    assert sink_mean == pytest.approx(weight / f.contact_stiffness_n_m.sum(), rel=1e-3)
+    assert 1e-3 < sink_mean < 1e-2                             # a few mm on medium-dense sand
+
+
+def test_payload_adds_its_weight_to_the_holding_forces():
+    model = load_model()
+    q = model.state_from_joints()
+    _, empty = model.static_actuator_forces(q)
+    model.set_payload(800.0, np.array([0.0, 0.7, 0.1]))
+    _, full = model.static_actuator_forces(q)
+    torque = model.generalized_actuator_forces(q, 0.0, full - empty)
+    # the extra joint torques balance the payload's weight through the Jacobian of its point
+    centre_world_jac = np.empty((3, 4))
+    h = 1e-6
+    for i in range(4):
+        dq = np.zeros(4)
+        dq[i] = h
+        pp, pm = model.body_poses(q + dq)[4], model.body_poses(q - dq)[4]
+        centre_world_jac[:, i] = ((pp.origin_m + pp.rotation @ [0, 0.7, 0.1])
+                                  - (pm.origin_m + pm.rotation @ [0, 0.7, 0.1])) / (2 * h)
+    expected = -centre_world_jac.T @ np.array([0.0, 0.0, -800.0 * model.params.gravity_m_s2])
+    np.testing.assert_allclose(torque[1:], expected[1:], rtol=1e-6)
+    model.set_payload(0.0)
+    np.testing.assert_allclose(model.static_actuator_forces(q)[1], empty, rtol=1e-12)
+
+
+def test_rk4_converges_at_fourth_order(rigid):
+    q0 = rigid.state_from_joints()
+    slew, forces = rigid.static_actuator_forces(q0)
+    forces = forces * np.array([1.1, 0.9, 1.2])
+    ref_t, ref_q, _ = integrate(rigid, q0, np.zeros(4), (0.0, 0.5), lambda t, q, qd: (slew, forces, np.zeros(3)),
+                                t_eval_s=np.array([0.5]), rtol=1e-12, atol=1e-12)
+    errors = []
+    for rate in (200.0, 400.0):
+        q, _ = rk4(rigid, q0, np.zeros(4), rate_hz=rate, steps=int(0.5 * rate), slew_torque_nm=slew,
+                   cylinder_forces_n=forces)
+        errors.append(np.abs(q - ref_q[-1]).max())
+    assert errors[1] < 1e-8
+    assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.25)
+
+
+def test_end_stops_stop_the_motion(rigid):
+    """Cylinders slammed out and in with 1.5-3 times their holding forces: every joint stays within its
+    stroke-derived range but for the stiff contact's overtravel (a few cm of stroke at full-speed impact),
+    far from the singular positions beyond, and the arm and bucket come to rest against their stops."""
+    q, qd = rigid.state_from_joints(), np.zeros(4)
+    stroke = rigid.params.stroke_m
+    limits = rigid.joint_limits_rad[1:]
+    for forces in ([3e5, 1.5e5, 1e5], [-3e5, -1.5e5, -1e5], [3e5, 1.5e5, 1e5]):
+        for _ in range(200):
+            q, qd = rk4(rigid, q, qd, rate_hz=1000.0, steps=10, cylinder_forces_n=np.array(forces))
+            s = rigid.cylinder_lengths(q)
+            assert np.all(s <= stroke[:, 1] + 0.04) and np.all(s >= stroke[:, 0] - 0.04)
+            assert np.all(q[1:] >= limits[:, 0] - 0.1) and np.all(q[1:] <= limits[:, 1] + 0.1)
+    s = rigid.cylinder_lengths(q)
+    np.testing.assert_allclose(s[1:], stroke[1:, 1], atol=0.003)
+    assert np.abs(qd[2:]).max() < 1e-3

@@ -1,0 +1,95 @@
+"""The fixed-step simulator: holding, determinism, commands, snapshot frames."""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from excavator_dynamics import load_model
+from excavator_dynamics.integrators import integrate
+from excavator_dynamics.simulator import Simulator
+from excavator_dynamics.urdf import R_REP_PAPER
+
+
+@pytest.fixture(scope='module', params=['rigid', 'deformable'])
+def model(request):
+    return load_model(foundation=request.param)
+
+
+def test_starts_at_rest_and_holds_its_pose(model):
+    sim = Simulator(model)
+    q0 = sim.q.copy()
+    sim.step(2000)
+    assert np.abs(sim.q - q0).max() < 1e-6
+    assert sim.time_s == pytest.approx(2.0)
+
+
+def test_same_commands_give_bit_identical_states_in_batches_or_single_steps(model):
+    a, b = Simulator(model), Simulator(model)
+    forces = a.cylinder_forces_n * np.array([1.05, 0.97, 1.2])
+    for sim in (a, b):
+        sim.command(slew_torque_nm=2e3, cylinder_forces_n=forces)
+    a.step(300)
+    for _ in range(300):
+        b.step()
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd)
+
+
+def test_fixed_steps_follow_the_offline_integrator(model):
+    sim = Simulator(model)
+    slew, forces = 3e3, sim.cylinder_forces_n * np.array([1.05, 0.97, 1.1])
+    sim.command(slew_torque_nm=slew, cylinder_forces_n=forces)
+    q0 = sim.q.copy()
+    sim.step(500)
+    _, qs, _ = integrate(model, q0, np.zeros(model.dof), (0.0, 0.5), lambda t, q, qd: (slew, forces, np.zeros(3)),
+                         t_eval_s=np.array([0.5]), rtol=1e-11, atol=1e-11)
+    assert np.abs(sim.q - qs[-1]).max() < 1e-7
+
+
+def test_reset_restores_the_initial_state(model):
+    sim = Simulator(model)
+    q0 = sim.q.copy()
+    sim.command(cylinder_forces_n=np.zeros(3))
+    sim.step(200)
+    assert np.abs(sim.q - q0).max() > 1e-3
+    sim.reset()
+    assert np.array_equal(sim.q, q0) and sim.step_count == 0 and not np.any(sim.qd)
+
+
+def test_bad_command_shape_is_rejected(model):
+    sim = Simulator(model)
+    with pytest.raises(ValueError, match=r'cylinder_forces_n must have shape \(3,\)'):
+        sim.command(cylinder_forces_n=np.zeros(2))
+
+
+def test_snapshot_is_in_rep103_frames(model):
+    sim = Simulator(model, initial_joint_positions=np.array([0.4, -0.17, 0.44, 0.0]))
+    snap = sim.snapshot()
+    tip_paper, _, rot = model.bucket_tip(sim.q, sim.qd)
+    np.testing.assert_allclose(snap.tip_position_m, R_REP_PAPER @ tip_paper)
+    # slewed by +0.4 rad about z: the tip is ahead (x > 0) and to the left (y > 0) of the machine
+    assert snap.tip_position_m[0] > 4.0 and snap.tip_position_m[1] > 0.0
+    r_rep = Rotation.from_quat(snap.tip_orientation_xyzw).as_matrix()
+    np.testing.assert_allclose(r_rep, R_REP_PAPER @ rot @ R_REP_PAPER.T, atol=1e-12)
+    np.testing.assert_allclose(snap.joint_positions_rad, [0.4, -0.17, 0.44, 0.0])
+    tau = model.generalized_actuator_forces(sim.q, sim.slew_torque_nm, sim.cylinder_forces_n)
+    np.testing.assert_allclose(snap.joint_efforts, tau[model.joint_index])
+    np.testing.assert_allclose(snap.cylinder_lengths_m, model.cylinder_lengths(sim.q))
+    np.testing.assert_allclose(np.linalg.norm(snap.base_orientation_xyzw), 1.0)
+
+
+def test_urdf_has_the_models_tree_masses_and_rep103_axes(model):
+    root = ET.fromstring(model.to_urdf())
+    links = {l.get('name'): l for l in root.findall('link')}
+    assert set(links) == {'base_link', 'platform', 'boom', 'arm', 'bucket', 'bucket_tip'}
+    assert float(links['boom'].find('inertial/mass').get('value')) == pytest.approx(1566.0)
+    joints = {j.get('name'): j for j in root.findall('joint')}
+    axes = {n: joints[n].find('axis').get('xyz') for n in ('slew', 'boom', 'arm', 'bucket')}
+    assert axes == {'slew': '0 0 1', 'boom': '0 -1 0', 'arm': '0 1 0', 'bucket': '0 -1 0'}
+    assert joints['slew'].get('type') == 'continuous'
+    lower = float(joints['bucket'].find('limit').get('lower'))
+    assert lower == pytest.approx(model.joint_limits_rad[3, 0])
+    # the boom's x forward in REP 103 = the paper's eta
+    assert joints['arm'].find('origin').get('xyz') == '5.16 0 0'
