@@ -108,6 +108,21 @@ def bryant_rate_matrix(phi, phid):
 
 
 @njit(cache=_CACHE)
+def add_point_mass(mass, com, inertia, point_mass, point):
+    """A body with a point mass added: the total mass, mass centre and centroidal inertia (parallel axes)."""
+    total = mass + point_mass
+    c = (mass * com + point_mass * point) / total
+    d1 = com - c
+    d2 = point - c
+    i = inertia.copy()
+    for r in range(3):
+        for s in range(3):
+            i[r, s] -= mass * d1[r] * d1[s] + point_mass * d2[r] * d2[s]
+        i[r, r] += mass * (d1 @ d1) + point_mass * (d2 @ d2)
+    return total, c, i
+
+
+@njit(cache=_CACHE)
 def kinematics(q, qd, mode, ell, ell_c, axes):
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation.
 

@@ -98,15 +98,9 @@ class ExcavatorModel:
         if not (np.isfinite(mass_kg) and mass_kg >= 0.0):
             raise ValueError(f'set_payload: mass_kg must be finite and >= 0, got {mass_kg}')
         centre = np.zeros(3) if centre_m is None else np.asarray(centre_m, dtype=float)
-        m4, c4, i4 = self.params.mass_kg[4], self.params.com_m[4], self.params.inertia_kg_m2[4]
-        total = m4 + mass_kg
-        com = (m4 * c4 + mass_kg * centre) / total
-        d4, dp = c4 - com, centre - com
-        shift = (m4 * (d4 @ d4 * np.eye(3) - np.outer(d4, d4))
-                 + mass_kg * (dp @ dp * np.eye(3) - np.outer(dp, dp)))
-        self._mass[4] = total
-        self._com[4] = com
-        self._inertia[4] = i4 + shift
+        p = self.params
+        self._mass[4], self._com[4], self._inertia[4] = k.add_point_mass(
+            p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4], float(mass_kg), centre)
         self.payload_mass_kg = float(mass_kg)
         self.payload_centre_m = centre.copy()
 

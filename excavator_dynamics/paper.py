@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._kernel import njit
 from .model import ExcavatorModel
 
 DURATION_S = 3.0
@@ -28,10 +29,13 @@ def trajectory(t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q, qd, qdd
 
 
+@njit(cache=True)
 def digging_force_n(t_s: float) -> float:
-    """F_w(t) of the example, N (Fig. 7)."""
-    t = t_s
-    return 1e3 * (2.1812 * t**3 - 18.097 * t**2 + 35.9936 * t)
+    """F_w(t) of the example, N (Fig. 7): 2.1812 t^3 - 18.097 t^2 + 35.9936 t kN on 0 <= t <= 3 s, zero
+    outside. Compiled, so that the soil model's kernels use this one definition."""
+    if t_s < 0.0 or t_s > DURATION_S:
+        return 0.0
+    return 1e3 * ((2.1812 * t_s - 18.097) * t_s + 35.9936) * t_s
 
 
 def digging_resistance_n(magnitude_n: float, bucket_rotation: np.ndarray, *, theta_b_rad: float,

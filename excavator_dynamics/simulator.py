@@ -89,12 +89,14 @@ class Simulator:
         self.q = self._q0.copy()
         self.qd = np.zeros(self.model.dof)
         self.step_count = 0
+        self._tip_force = np.zeros(3)
         if self.soil is not None:
             self.soil.reset()
             self.model.set_payload(self.soil.payload_mass_kg, self.soil.payload_centre_m)
+            pos, vel, rot = self.model.bucket_tip(self.q, self.qd)
+            self._tip_force = np.asarray(self.soil.resistance_force_n(0.0, pos, vel, rot), dtype=float)
         slew, forces = self.holding_command()
         self.command(slew_torque_nm=slew, cylinder_forces_n=forces)
-        self._tip_force = np.zeros(3)
 
     @property
     def time_s(self) -> float:
@@ -144,15 +146,17 @@ class Simulator:
                                           *m._args)
             self.step_count += n
             return
+        soil = self.soil
         for _ in range(n):
-            pos, vel, rot = m.bucket_tip(self.q, self.qd)
-            self._tip_force = np.asarray(self.soil.resistance_force_n(self.time_s, pos, vel, rot), dtype=float)
+            # the resistance at the step's start state, held over the step (its advance() computed it)
             self.q, self.qd = k.rk4_steps(self.q, self.qd, self.dt_s, 1, self._actuators, self._tip_force,
                                           *m._args)
             self.step_count += 1
             pos, vel, rot = m.bucket_tip(self.q, self.qd)
-            self.soil.advance(self.dt_s, pos, vel, rot)
-            m.set_payload(self.soil.payload_mass_kg, self.soil.payload_centre_m)
+            soil.advance(self.dt_s, pos, vel, rot, time_s=self.time_s)
+            self._tip_force = soil.tip_force_world_n
+            if soil.payload_mass_kg != m.payload_mass_kg:
+                m.set_payload(soil.payload_mass_kg, soil.payload_centre_m)
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)))

@@ -1,0 +1,35 @@
+# Soil–bucket interaction (excavator_dynamics.soil.load_soil). SI units, angles in rad, world = the
+# paper's Oxyz (z up, the boom along +y at slew 0). Every key is optional; omitted keys take these
+# defaults. The bucket's width and theta_b, the paper's delta (force_angle_rad), gravity and the
+# terrain's height come from the machine's model file (config/excavator.yaml) unless set here.
+# docs/soil.md describes the model and each key.
+soil:
+  resistance: fee                  # fee (Reece/McKyes) | paper (eq. 15 with F_w(t) of Section 5) | none
+  preset: loam                     # dry_sand | loam (sandy loam) | clay
+  parameters: {}                   # override any preset field, e.g. {cohesion_pa: 15000, adhesion_pa: 5000}
+                                   #   density_kg_m3, cohesion_pa, friction_angle_rad,
+                                   #   soil_tool_friction_rad, adhesion_pa, surcharge_pa
+  velocity_regularisation_m_s: 0.05  # v0: the force scales with tanh(|v| / v0)
+  max_damping_n_s_m: 200000.0      # cap on the slope F_w / v0 at rest: v0 grows to F_w / this
+  depth_smoothing_m: 0.005         # epsilon: the depth enters through a C1 ramp this long
+  rake_angle_min_rad: 0.35         # the rake angle is clamped to [min, max]
+  rake_angle_max_rad: 1.5707963267948966
+  lookahead_m: null                # surface sampled this far ahead of the edge; null = 2 x resolution
+  paper_start_time_s: 0.0          # t = 0 of the paper's F_w(t) (zero outside 0..3 s after it)
+  cutting: null                    # the edge cuts the terrain into the bucket; null = only with fee
+  terrain:
+    x_min_m: -10.0
+    x_max_m: 10.0
+    y_min_m: -10.0
+    y_max_m: 10.0
+    resolution_m: 0.05
+  bucket:
+    bottom_direction: null         # b4, heel -> lip, bucket frame; null = [0, -cos theta_b, -sin theta_b]
+    heaped_capacity_m3: 0.9        # in-situ volume of soil the bucket holds
+    payload_centre_m: [0.0, 0.6, -0.25]  # soil's mass centre, bucket frame, from O4
+    opening_normal: null           # outward normal of the opening, bucket frame; null = b4
+  dump:
+    tilt_angle_rad: 1.75           # soil leaves once the opening normal is this far from +z ...
+    ramp_rad: 0.1                  # ... at a rate ramping to full over this much more tilt
+    rate_m3_s: 0.5                 # full dumping rate
+    spread_radius_m: 0.5           # dumped soil lands evenly on a disc this wide under K

@@ -1,0 +1,734 @@
+"""Tests of excavator_dynamics.soil: McKyes/Reece, forces, terrain, payload, config (no ROS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from excavator_dynamics import soil
+from excavator_dynamics.paper import digging_force_n
+from excavator_dynamics.soil import (
+    ConfigError,
+    SoilModel,
+    SoilParameters,
+    Terrain,
+    fee_force_n,
+    mckyes_factors,
+)
+
+DEG = math.pi / 180.0
+
+
+def make_model(config: dict | None = None) -> SoilModel:
+    """A SoilModel with its flat surface at z = 0 (the tests' datum), otherwise as configured."""
+    config = dict(config or {})
+    config['terrain'] = {'height_m': 0.0, **config.get('terrain', {})}
+    return SoilModel(config)
+
+
+def rot_x(angle_rad: float) -> np.ndarray:
+    """A_{-1,4} for a bucket frame turned by ``angle_rad`` about world x (the edge stays on x)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def pose_with_bottom_at(model: SoilModel, elevation_rad: float) -> np.ndarray:
+    """Bucket rotation with its bottom b along +y, tilted by ``elevation_rad`` (down < 0)."""
+    b = model.bottom_direction  # in the η–ζ plane: turn it about ξ4 = x to the elevation wanted
+    return rot_x(elevation_rad - math.atan2(b[2], b[1]))
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
+
+
+# ------------------------------------------------------------------------------------------------
+# McKyes factors and Reece's equation
+# ------------------------------------------------------------------------------------------------
+# peers.md: | α / φ / δ (deg) | β* | N_γ | N_c | N_q |
+PEERS_TABLE = [
+    ((45, 30, 20), 33.8, 1.44, 2.00, 2.87),
+    ((45, 35, 24), 30.5, 1.72, 2.26, 3.44),
+    ((45, 20, 15), 38.0, 1.09, 1.73, 2.19),
+]
+
+
+@pytest.mark.parametrize('angles, beta_deg, n_gamma, n_c, n_q', PEERS_TABLE)
+def test_mckyes_factors_match_peers_table(angles, beta_deg, n_gamma, n_c, n_q):
+    alpha, phi, delta = (a * DEG for a in angles)
+    f = mckyes_factors(alpha, phi, delta)
+    assert round(f.beta_rad / DEG, 1) == pytest.approx(beta_deg, abs=1e-9)
+    assert round(f.n_gamma, 2) == pytest.approx(n_gamma, abs=1e-9)
+    assert round(f.n_c, 2) == pytest.approx(n_c, abs=1e-9)
+    assert round(f.n_q, 2) == pytest.approx(n_q, abs=1e-9)
+    # β* is a minimum of N_γ: nudging β either way raises it
+    for db in (-0.01, 0.01):
+        assert soil._factors_at(f.beta_rad + db, alpha, phi, delta).n_gamma > f.n_gamma
+
+
+def test_mckyes_factors_hand_calculation():
+    """α = 45°, φ = 30°, δ = 20° at β = 33.8°, by hand with four-figure tables.
+
+    cot α = 1, cot 33.8° = 1.4938, cot(β+φ) = cot 63.8° = 0.4921,
+    cos(α+δ) = cos 65° = 0.4226, sin 65° = 0.9063
+    D   = 0.4226 + 0.9063 × 0.4921                  = 0.8686
+    N_γ = (1 + 1.4938) / (2 × 0.8686)               = 1.4355
+    N_c = (1 + 1.4938 × 0.4921) / 0.8686            = 1.9976
+    N_q = (1 + 1.4938) / 0.8686                     = 2.8711
+    N_a = (1 − 1 × 0.4921) / 0.8686                 = 0.5847
+    """
+    f = soil._factors_at(33.8 * DEG, 45 * DEG, 30 * DEG, 20 * DEG)
+    assert f.n_gamma == pytest.approx(1.4355, abs=2e-4)
+    assert f.n_c == pytest.approx(1.9976, abs=2e-4)
+    assert f.n_q == pytest.approx(2.8711, abs=3e-4)
+    assert f.n_a == pytest.approx(0.5847, abs=3e-4)
+    # the optimum is flat: at β* the factors differ from the hand values in the 4th figure only
+    g = mckyes_factors(45 * DEG, 30 * DEG, 20 * DEG)
+    assert g.n_gamma == pytest.approx(1.4355, abs=1e-3)
+
+
+def test_fee_force_hand_calculation():
+    """Sandy loam, w = 1 m, d = 0.1 m, α = 45° (factors from the hand calculation above).
+
+    γ g d² N_γ = 1800 × 9.81 × 0.01 × 1.4355 = 253.5 N/m
+    c d N_c    = 10000 × 0.1 × 1.9976        = 1997.6 N/m
+    F = 1 m × (253.5 + 1997.6)               = 2251 N        (no surcharge, no adhesion)
+    with c_a = 5 kPa: + 5000 × 0.1 × 0.5847  = 292 N  -> 2543 N
+    with q = 2 kPa:   + 2000 × 0.1 × 2.8711  = 574 N  -> 2825 N
+    """
+    assert fee_force_n(0.1, 1.0, 45 * DEG, soil.loam) == pytest.approx(2251.0, rel=2e-3)
+    wet = SoilParameters(1800.0, 10e3, 30 * DEG, 20 * DEG, adhesion_pa=5e3)
+    assert fee_force_n(0.1, 1.0, 45 * DEG, wet) == pytest.approx(2543.0, rel=2e-3)
+    loaded = SoilParameters(1800.0, 10e3, 30 * DEG, 20 * DEG, surcharge_pa=2e3)
+    assert fee_force_n(0.1, 1.0, 45 * DEG, loaded) == pytest.approx(2825.0, rel=2e-3)
+    # linear in the width, zero at and above the surface
+    assert fee_force_n(0.1, 2.0, 45 * DEG, soil.loam) == pytest.approx(2 * 2251.0, rel=2e-3)
+    assert fee_force_n(0.0, 1.0, 45 * DEG, soil.loam) == 0.0
+    assert fee_force_n(-0.1, 1.0, 45 * DEG, soil.loam) == 0.0
+
+
+# peers.md: w = 1 m, d = 0.1 / 0.3 m, α = 45°, the kN figures
+@pytest.mark.parametrize(
+    'preset, kn_01, kn_03', [('dry_sand', 0.3, 2.6), ('loam', 2.3, 8.3), ('clay', 5.4, 17.4)]
+)
+def test_fee_force_matches_peers_figures(preset, kn_01, kn_03):
+    params = soil.PRESETS[preset]
+    assert round(fee_force_n(0.1, 1.0, 45 * DEG, params) / 1e3, 1) == pytest.approx(kn_01, abs=1e-9)
+    assert round(fee_force_n(0.3, 1.0, 45 * DEG, params) / 1e3, 1) == pytest.approx(kn_03, abs=1e-9)
+
+
+def test_dry_sand_by_hand():
+    """Dry sand at d = 0.3 m: 1700 × 9.81 × 0.09 × 1.7208 = 2583 N (cohesionless: γ term only)."""
+    assert fee_force_n(0.3, 1.0, 45 * DEG, soil.dry_sand) == pytest.approx(2583.0, rel=1e-3)
+
+
+def test_mckyes_inadmissible_angles_raise():
+    with pytest.raises(ValueError):
+        mckyes_factors(120 * DEG, 40 * DEG, 30 * DEG)
+    with pytest.raises(ValueError):
+        mckyes_factors(0.0, 30 * DEG, 20 * DEG)
+
+
+@pytest.mark.parametrize('preset', ['dry_sand', 'loam', 'clay'])
+@pytest.mark.parametrize('rake_deg', [25.0, 37.3, 45.0, 61.1, 80.0])
+def test_model_force_interpolates_factor_table(preset, rake_deg):
+    """The per-step kernel (tabulated factors, three edge samples) matches fee_force_n to 0.2%."""
+    model = make_model({'preset': preset, 'depth_smoothing_m': 1e-6})
+    R = pose_with_bottom_at(model, -rake_deg * DEG)
+    depth = 0.25
+    p = np.array([0.3, 2.0, model.terrain.base_height_m - depth])
+    v = np.array([0.0, 1.0, 0.0])
+    force = model.resistance_force_n(0.0, p, v, R)
+    expected = fee_force_n(depth, model.width_m, rake_deg * DEG, model.soil)
+    assert np.linalg.norm(force) * 1.0 / math.tanh(1.0 / 0.05) == pytest.approx(expected, rel=2e-3)
+
+
+# ------------------------------------------------------------------------------------------------
+# The resistance at K
+# ------------------------------------------------------------------------------------------------
+def test_zero_force_above_ground_and_off_grid():
+    rng = np.random.default_rng(1)
+    model = make_model({'preset': 'clay'})
+    for _ in range(500):
+        R = random_rotation(rng)
+        v = rng.normal(size=3)
+        p = np.array(
+            [rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(0.51, 3.0)]
+        )  # edge ends >= 0
+        assert np.all(model.resistance_force_n(0.0, p, v, R) == 0.0)
+    # off the grid there is no soil at all
+    p = np.array([0.0, 50.0, -1.0])
+    assert np.all(model.resistance_force_n(0.0, p, np.array([0.0, 1.0, 0.0]), np.eye(3)) == 0.0)
+
+
+def test_force_opposes_velocity():
+    rng = np.random.default_rng(2)
+    for preset in ('dry_sand', 'loam', 'clay'):
+        model = make_model({'preset': preset})
+        for _ in range(1000):
+            R = random_rotation(rng)
+            v = rng.normal(size=3) * 10.0 ** rng.uniform(-4, 1)
+            p = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-0.9, -0.55)])
+            f = model.resistance_force_n(0.0, p, v, R)
+            assert np.linalg.norm(f) > 0.0
+            assert float(f @ v) < 0.0
+            # the tangential part is cos δ of the magnitude
+            assert -float(f @ v) / (np.linalg.norm(f) * np.linalg.norm(v)) >= math.cos(0.1) - 1e-9
+
+
+def test_force_resolved_with_delta_as_eq15():
+    """Tangential part F_w cos δ against the motion, normal part F_w sin δ along ξ4 × t̂ (Fig. 2)."""
+    model = make_model({'force_angle_rad': 0.3})
+    R = pose_with_bottom_at(model, -40 * DEG)
+    b_world = R @ model.bottom_direction
+    np.testing.assert_allclose(b_world, [0.0, math.cos(40 * DEG), -math.sin(40 * DEG)], atol=1e-12)
+    p = np.array([0.0, 2.0, model.terrain.base_height_m - 0.2])
+    f = model.resistance_force_n(0.0, p, 0.8 * b_world, R)
+    normal = np.cross(R[:, 0], b_world)
+    expected = -math.cos(0.3) * b_world + math.sin(0.3) * normal
+    np.testing.assert_allclose(f / np.linalg.norm(f), expected, atol=1e-12)
+    assert normal[2] > 0.0  # cutting forward and down, the soil pushes the bucket back and up
+
+
+def test_motion_along_eq15_bottom_reproduces_eq15():
+    """With V_K along [0, cos θb, −sin θb] (bucket frame) the fee direction is eq. (15)'s."""
+    model = make_model({'force_angle_rad': 0.25, 'bucket': {'bottom_angle_rad': 0.7}})
+    R = rot_x(-0.3)
+    v4 = np.array([0.0, math.cos(0.7), -math.sin(0.7)])
+    p = np.array([0.0, 2.0, -0.3])
+    f4 = R.T @ model.resistance_force_n(0.0, p, R @ v4, R)
+    ang = 0.25 + 0.7
+    np.testing.assert_allclose(
+        f4 / np.linalg.norm(f4), [0.0, -math.cos(ang), math.sin(ang)], atol=1e-12
+    )
+
+
+def test_force_is_smooth_entering_the_surface_and_through_zero_velocity():
+    model = make_model({'preset': 'clay'})
+    R = pose_with_bottom_at(model, -45 * DEG)
+    v = np.array([0.0, 0.5, 0.0])
+    depths = np.linspace(-0.01, 0.02, 301)  # 0.1 mm steps through the surface
+    mags = np.array(
+        [
+            np.linalg.norm(model.resistance_force_n(0.0, np.array([0.0, 2.0, -d]), v, R))
+            for d in depths
+        ]
+    )
+    assert np.all(mags[depths <= 0.0] == 0.0)
+    assert np.all(np.diff(mags) >= -1e-9)  # grows monotonically with depth
+    slope = np.diff(mags) / np.diff(depths)
+    assert np.max(np.abs(np.diff(slope))) < 0.1 * np.max(
+        slope
+    )  # no kink bigger than the C1 ramp gives
+    # through zero velocity: continuous, zero at rest
+    p = np.array([0.0, 2.0, -0.2])
+    f0 = model.resistance_force_n(0.0, p, np.zeros(3), R)
+    assert np.all(f0 == 0.0)
+    full = np.linalg.norm(model.resistance_force_n(0.0, p, np.array([0.0, 1.0, 0.0]), R))
+    v0 = max(0.05, full / 2.0e5)  # the slope at rest is capped at max_damping_n_s_m
+    for s in (1e-7, 1e-5, 1e-3):
+        small = np.linalg.norm(model.resistance_force_n(0.0, p, np.array([0.0, s, 0.0]), R))
+        assert small == pytest.approx(full * s / v0, rel=1e-3)  # tanh(v/v0) ~ v/v0
+
+
+def test_paper_model_eq15():
+    model = make_model(
+        {'resistance': 'paper', 'force_angle_rad': 0.1, 'bucket': {'bottom_angle_rad': 0.4}}
+    )
+    R = rot_x(-0.6)
+    p, v = (
+        np.array([0.0, 5.0, 2.0]),
+        np.zeros(3),
+    )  # in the air: the paper's force is prescribed in time
+    for t in (0.5, 1.3, 2.0, 3.0):
+        fw = 2.1812 * t**3 - 18.097 * t**2 + 35.9936 * t
+        f4 = R.T @ model.resistance_force_n(t, p, v, R)
+        np.testing.assert_allclose(
+            f4, 1e3 * fw * np.array([0.0, -math.cos(0.5), math.sin(0.5)]), rtol=1e-12, atol=1e-9
+        )
+    # Fig. 7: about 21 kN near t = 1.3 s, about 4 kN at 3 s; zero outside the example's 0..3 s
+    assert digging_force_n(1.3) == pytest.approx(21.0e3, rel=0.01)
+    assert digging_force_n(3.0) == pytest.approx(4.0e3, rel=0.05)
+    assert np.all(model.resistance_force_n(3.5, p, v, R) == 0.0)
+    assert np.all(model.resistance_force_n(-0.1, p, v, R) == 0.0)
+    # advance keeps its own clock (Σ dt since reset) unless given one: F_w(1.3 s) after 1300 steps
+    for _ in range(1300):
+        model.advance(1e-3, p, v, R)
+    assert np.linalg.norm(model.tip_force_world_n) == pytest.approx(21.0e3, rel=0.01)
+    np.testing.assert_allclose(model.tip_force_bucket_n, R.T @ model.tip_force_world_n, atol=1e-9)
+    model.reset()
+    model.advance(1e-3, p, v, R, time_s=2.0)
+    assert np.linalg.norm(model.tip_force_world_n) == pytest.approx(
+        1e3 * (2.1812 * 8 - 18.097 * 4 + 35.9936 * 2), rel=1e-12
+    )
+    shifted = make_model({'resistance': 'paper', 'paper_start_time_s': 10.0})
+    assert np.linalg.norm(shifted.resistance_force_n(11.3, p, v, R)) == pytest.approx(
+        21.0e3, rel=0.01
+    )
+
+
+def test_cutting_defaults_on_only_for_fee():
+    p, v = np.array([0.0, 2.0, -0.3]), np.array([0.0, 1.0, 0.0])
+    for resistance, cuts in (('fee', True), ('paper', False), ('none', False)):
+        model = make_model({'resistance': resistance})
+        assert model.cutting is cuts
+        for _ in range(100):
+            model.advance(1e-3, p, v, rot_x(0.5), time_s=1.0)
+        assert (model.payload_mass_kg > 0.0) is cuts
+        assert (model.terrain.volume_m3() < 0.0) is cuts
+    # the paper's example with a bucket that fills: cutting switched on explicitly
+    model = make_model({'resistance': 'paper', 'cutting': True})
+    model.advance(1e-3, p, v, rot_x(0.5), time_s=1.0)
+    assert model.payload_mass_kg > 0.0
+
+
+def test_force_after_advance_is_the_next_steps_force():
+    """tip_force_world_n after advance == resistance_force_n at that state (when nothing is cut)."""
+    rng = np.random.default_rng(5)
+    model = make_model({'preset': 'clay'})
+    for _ in range(50):
+        R = random_rotation(rng)
+        v = rng.normal(size=3)
+        p = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-0.6, 0.3)])
+        model.reset()
+        expected = model.resistance_force_n(0.0, p, v, R)
+        depth_before = model.terrain.height_at(p[0], p[1])
+        model.advance(1e-3, p, v, R)
+        np.testing.assert_allclose(model.tip_force_world_n, expected, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(model.tip_force_bucket_n, R.T @ expected, rtol=1e-12, atol=1e-9)
+        assert model.terrain.height_at(p[0], p[1]) <= depth_before
+
+
+def test_none_model_is_zero_in_the_soil():
+    model = make_model({'resistance': 'none'})
+    f = model.resistance_force_n(
+        1.0, np.array([0.0, 2.0, -0.3]), np.array([0.0, 1.0, 0.0]), rot_x(0.5)
+    )
+    assert np.all(f == 0.0)
+
+
+@pytest.mark.parametrize('depth_m', [0.3, 1.5])
+@pytest.mark.parametrize('scheme', ['rk4', 'held'])
+def test_stable_at_1khz_with_a_driven_tip(depth_m, scheme):
+    """A 230 kg tip (the bucket's own inertia about O4, seen at K) driven along +y through clay.
+
+    1 kHz. ``rk4`` evaluates the force at every stage; ``held`` once per step and holds it, as the
+    Simulator does: an explicit step on the soil's stiffness F_w / v0, which max_damping_n_s_m caps.
+    Pushed below the soil's strength the tip creeps at v0 atanh(F_drive / F_soil),
+    v0 = max(v0, F_w / c_max), with no ringing; pushed harder it accelerates smoothly.
+    """
+    model = make_model({'preset': 'clay', 'bucket': {'heaped_capacity_m3': 1e6}})
+    R = pose_with_bottom_at(model, -45 * DEG)
+    z = -depth_m
+    far = np.array([0.0, 0.0, z])
+    f_soil = -model.resistance_force_n(0.0, far, np.array([0.0, 1e3, 0.0]), R)[1]
+    if depth_m == 0.3:
+        assert f_soil == pytest.approx(17.4e3 * math.cos(0.1), rel=0.01)
+    v0 = max(0.05, f_soil / math.cos(0.1) / 2.0e5)
+    mass, dt = 230.0, 1e-3
+    for drive in (0.7 * f_soil, 1.5 * f_soil):
+        model.reset()
+        y, vy = -9.0, 0.0
+        vs = []
+
+        def accel(y_: float, vy_: float, drive: float = drive) -> float:
+            p = np.array([0.0, y_, z])
+            f = model.resistance_force_n(0.0, p, np.array([0.0, vy_, 0.0]), R)
+            return (drive + f[1]) / mass
+
+        for _ in range(200):  # 0.2 s: the over-driven tip stays on the grid
+            if scheme == 'rk4':
+                k1y, k1v = vy, accel(y, vy)
+                k2y, k2v = vy + 0.5 * dt * k1v, accel(y + 0.5 * dt * k1y, vy + 0.5 * dt * k1v)
+                k3y, k3v = vy + 0.5 * dt * k2v, accel(y + 0.5 * dt * k2y, vy + 0.5 * dt * k2v)
+                k4y, k4v = vy + dt * k3v, accel(y + dt * k3y, vy + dt * k3v)
+                y += dt / 6 * (k1y + 2 * k2y + 2 * k3y + k4y)
+                vy += dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            else:
+                acc = accel(y, vy)
+                y += dt * vy + 0.5 * dt * dt * acc
+                vy += dt * acc
+            model.advance(dt, np.array([0.0, y, z]), np.array([0.0, vy, 0.0]), R)
+            vs.append(vy)
+        vs = np.array(vs)
+        assert np.all(np.isfinite(vs))
+        assert np.all(np.diff(vs) >= -1e-9)  # monotone: never rings
+        if drive < f_soil:
+            assert vs[-1] == pytest.approx(v0 * math.atanh(drive / f_soil), rel=1e-3)
+        else:
+            assert vs[-1] == pytest.approx((drive - f_soil) / mass * 0.2, rel=0.05)
+        assert model.dissipated_energy_j > 0.0
+
+
+# ------------------------------------------------------------------------------------------------
+# Terrain
+# ------------------------------------------------------------------------------------------------
+def test_terrain_bilinear_and_flat_default():
+    t = Terrain(x_min_m=-1, x_max_m=1, y_min_m=0, y_max_m=2, resolution_m=0.1, height_m=-0.5)
+    assert t.heights.shape == (21, 21)
+    assert t.height_at(0.33, 1.27) == pytest.approx(-0.5)
+    t.heights[:] = 0.2 * t.x_m[:, None] - 0.3 * t.y_m[None, :]  # a plane: bilinear is exact
+    for x, y in [(0.03, 0.07), (-0.77, 1.91), (0.99, 0.01), (1.0, 2.0)]:
+        assert t.height_at(x, y) == pytest.approx(0.2 * x - 0.3 * y, abs=1e-12)
+    assert t.height_at(1.2, 1.0) == -math.inf
+    pts = t.points(stride=2)
+    assert pts.shape == (11 * 11, 3) and pts.dtype == np.float32
+    np.testing.assert_allclose(pts[:, 2], 0.2 * pts[:, 0] - 0.3 * pts[:, 1], atol=1e-6)
+
+
+def test_terrain_cut_and_deposit_conserve_volume():
+    t = Terrain(x_min_m=-2, x_max_m=2, y_min_m=0, y_max_m=4, resolution_m=0.05)
+    R = np.eye(3)  # edge along world x, level
+    removed = 0.0
+    for y in np.arange(1.0, 2.0, 0.001):  # a 1 m drag, 0.2 m deep, 1 m wide
+        removed += t.cut(np.array([0.0, y, -0.2]), R, 1.0)
+    # 20 nodes across a 1 m edge at r = 0.05 m; the length is quantised to the band: one extra cell
+    assert removed == pytest.approx(1.0 * (1.0 + 0.05) * 0.2, rel=1e-6)
+    assert -t.volume_m3() == pytest.approx(removed, rel=1e-12)
+    assert t.height_at(0.0, 1.5) == pytest.approx(-0.2)
+    assert t.height_at(0.0, 2.5) == pytest.approx(0.0)
+    landed = t.deposit(1.0, 3.0, 0.1, radius_m=0.3)
+    assert landed == 0.1
+    assert -t.volume_m3() == pytest.approx(removed - 0.1, rel=1e-12)
+    assert t.height_at(1.0, 3.0) > 0.0
+    assert t.deposit(10.0, 10.0, 0.1) == 0.0  # off the grid: nothing lands
+    assert t.cut(np.array([0.0, 1.5, -0.2]), R, 1.0, max_volume_m3=1.0) == 0.0  # already cut there
+
+
+# ------------------------------------------------------------------------------------------------
+# A scripted dig–lift–dump cycle (kinematics prescribed, no dynamics)
+# ------------------------------------------------------------------------------------------------
+def _smooth(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def dig_cycle(
+    model: SoilModel,
+    *,
+    x=0.0,
+    y0=3.0,
+    length=1.5,
+    depth=0.25,
+    surface=None,
+    dump_x=2.5,
+    dt=1e-3,
+    record=None,
+):
+    """Approach, penetrate, drag, curl out, lift, move aside, tip out, hold; returns the volume cut.
+
+    ``surface``: the height the cut depth is measured from (default: the terrain at the start point,
+    as an operator would aim).
+    """
+    if surface is None:
+        surface = model.terrain.height_at(x, y0)
+    z_cut = surface - depth
+    # (t_end, K(t) as a function of phase u in [0, 1], bottom elevation of b)
+    down, up = -45 * DEG, 60 * DEG
+    phases = [
+        (1.0, lambda u: (x, y0, surface + 0.3 - (0.3 + depth) * _smooth(u)), lambda u: down),
+        (2.0, lambda u: (x, y0 + length * _smooth(u), z_cut), lambda u: down),
+        (
+            1.0,
+            lambda u: (x, y0 + length + 0.2 * _smooth(u), z_cut + 0.25 * _smooth(u)),
+            lambda u: down + (up - down) * _smooth(u),
+        ),
+        (
+            1.5,
+            lambda u: (
+                x + (dump_x - x) * _smooth(u),
+                y0 + length + 0.2,
+                z_cut + 0.25 + 1.5 * _smooth(u),
+            ),
+            lambda u: up,
+        ),
+        (
+            1.5,
+            lambda u: (dump_x, y0 + length + 0.2, z_cut + 1.75),
+            lambda u: up + (-110 * DEG - up) * _smooth(u),
+        ),
+        (2.0, lambda u: (dump_x, y0 + length + 0.2, z_cut + 1.75), lambda u: -110 * DEG),
+    ]
+    removed0 = model.removed_volume_m3
+    prev = None
+    for duration, pos, elev in phases:
+        n = int(round(duration / dt))
+        for k in range(1, n + 1):
+            u = k / n
+            p = np.array(pos(u), dtype=float)
+            R = pose_with_bottom_at(model, elev(u))
+            v = np.zeros(3) if prev is None else (p - prev) / dt
+            prev = p
+            model.advance(dt, p, v, R)
+            if record is not None:
+                record(model)
+    return model.removed_volume_m3 - removed0
+
+
+def test_volume_conserved_and_energy_never_negative_over_a_dig_lift_dump_cycle():
+    model = make_model({'preset': 'loam'})
+    v_start = model.terrain.volume_m3()
+    checks = {'n': 0, 'max_err': 0.0, 'energy': [], 'max_payload': 0.0}
+
+    def record(m: SoilModel) -> None:
+        deficit = v_start - m.terrain.volume_m3()  # what left the terrain, net of what came back
+        err = abs(deficit - (m.payload_volume_m3 + m.lost_volume_m3))
+        checks['max_err'] = max(checks['max_err'], err)
+        checks['energy'].append(m.dissipated_energy_j)
+        checks['max_payload'] = max(checks['max_payload'], m.payload_volume_m3)
+        checks['n'] += 1
+
+    removed = dig_cycle(model, record=record)
+    assert removed > 0.35  # ~1 m × 0.25 m × 1.5 m plus the ends
+    assert checks['max_payload'] == pytest.approx(removed, rel=1e-9)  # all of it entered the bucket
+    assert checks['max_err'] <= 0.01 * removed  # conservation at every step, to 1%
+    # it all came out over the dump site and landed there
+    assert model.payload_volume_m3 == pytest.approx(0.0, abs=1e-12)
+    assert model.dumped_volume_m3 == pytest.approx(removed, rel=0.01)
+    assert model.lost_volume_m3 == 0.0
+    assert abs(model.terrain.volume_m3() - v_start) <= 0.01 * removed
+    assert model.terrain.height_at(2.5, 4.7) > 0.1  # a heap at the dump site
+    assert model.terrain.height_at(0.0, 3.75) == pytest.approx(-0.25, abs=1e-9)  # the trench
+    energy = np.array(checks['energy'])
+    assert np.all(energy >= 0.0) and np.all(np.diff(energy) >= 0.0)
+    assert energy[-1] > 1e3  # ~8 kN over 1.5 m: order 10 kJ
+    assert model.payload_mass_kg == pytest.approx(0.0, abs=1e-9)
+
+
+def test_payload_fills_to_heaped_capacity_then_stops_cutting():
+    model = make_model({'preset': 'dry_sand', 'bucket': {'heaped_capacity_m3': 0.2}})
+    payloads = []
+    dig_cycle(model, length=3.0, record=lambda m: payloads.append(m.payload_mass_kg))
+    assert max(payloads) == pytest.approx(0.2 * 1700.0, rel=1e-9)
+    assert model.removed_volume_m3 == pytest.approx(0.2, rel=1e-9)
+    # the trench is shorter than the drag: a full bucket leaves the rest of the surface alone
+    assert model.terrain.height_at(0.0, 5.5) == pytest.approx(0.0)
+    np.testing.assert_allclose(model.payload_centre_m, [0.0, 0.6, -0.25])
+
+
+def test_second_pass_at_the_same_place_digs_deeper():
+    model = make_model({'preset': 'loam'})
+    first = dig_cycle(model, depth=0.2, dump_x=4.0)
+    bottom_1 = model.terrain.height_at(0.0, 3.75)
+    second = dig_cycle(
+        model, depth=0.2, dump_x=4.0
+    )  # the operator aims 0.2 m below the new surface
+    bottom_2 = model.terrain.height_at(0.0, 3.75)
+    assert bottom_1 == pytest.approx(-0.2, abs=1e-9)
+    assert bottom_2 == pytest.approx(-0.4, abs=1e-9)
+    assert second > 0.8 * first
+
+
+def test_terrain_remembers_an_identical_second_pass_cuts_almost_nothing():
+    model = make_model({'preset': 'clay'})
+    first = dig_cycle(model, surface=0.0, dump_x=4.0)
+    e1 = model.dissipated_energy_j
+    second = dig_cycle(model, surface=0.0, dump_x=4.0)  # the same world trajectory
+    e2 = model.dissipated_energy_j - e1
+    assert first > 0.3
+    assert second < 0.05 * first
+    assert e2 < 0.25 * e1
+
+
+# ------------------------------------------------------------------------------------------------
+# Configuration
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    'config, message',
+    [
+        ({'parameters': {'cohesion_pa': -3}}, 'soil.parameters.cohesion_pa: must be >= 0, got -3'),
+        ({'parameters': {'density_kg_m3': 0}}, 'soil.parameters.density_kg_m3: must be > 0'),
+        (
+            {'parameters': {'friction_angle_rad': 'steep'}},
+            'soil.parameters.friction_angle_rad: must be a',
+        ),
+        ({'parameters': {'porosity': 0.3}}, 'soil.parameters.porosity: unknown'),
+        ({'preset': 'peat'}, 'soil.preset: must be one of'),
+        ({'resistance': 'bekker'}, 'soil.resistance: must be one of fee, paper, none'),
+        ({'colour': 'brown'}, 'soil.colour: unknown key'),
+        ({'terrain': {'resolution_m': 0.0}}, 'soil.terrain.resolution_m: must be > 0'),
+        ({'terrain': {'x_min_m': 5.0, 'x_max_m': 1.0}}, 'soil.terrain.x_max_m: must be > x_min_m'),
+        ({'terrain': {'height': 1.0}}, 'soil.terrain.height: unknown key'),
+        ({'terrain': 3}, 'soil.terrain: must be a mapping'),
+        ({'bucket': {'width_m': -1.0}}, 'soil.bucket.width_m: must be > 0, got -1'),
+        ({'bucket': {'heaped_capacity_m3': -0.1}}, 'soil.bucket.heaped_capacity_m3: must be >= 0'),
+        (
+            {'bucket': {'payload_centre_m': [0.0, 1.0]}},
+            'soil.bucket.payload_centre_m: must be a list of 3',
+        ),
+        ({'bucket': {'opening_normal': [0, 0, 0]}}, 'soil.bucket.opening_normal: must not be zero'),
+        ({'dump': {'rate_m3_s': -1}}, 'soil.dump.rate_m3_s: must be >= 0'),
+        ({'velocity_regularisation_m_s': 0}, 'soil.velocity_regularisation_m_s: must be > 0'),
+        ({'max_damping_n_s_m': -1.0}, 'soil.max_damping_n_s_m: must be > 0'),
+        ({'force_angle_rad': float('nan')}, 'soil.force_angle_rad: must be a finite number'),
+        ({'cutting': 'yes'}, 'soil.cutting: must be true, false or null'),
+        (
+            {'bucket': {'bottom_direction': [0, 0, 0]}},
+            'soil.bucket.bottom_direction: must not be zero',
+        ),
+    ],
+)
+def test_bad_config_raises_config_error_naming_the_field(config, message):
+    with pytest.raises(ConfigError) as info:
+        SoilModel(config)
+    assert message in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_presets_and_overrides():
+    model = make_model({'preset': 'clay', 'parameters': {'adhesion_pa': 12e3}})
+    assert model.soil.adhesion_pa == 12e3
+    assert model.soil.cohesion_pa == soil.clay.cohesion_pa
+    assert model.soil.friction_angle_rad == soil.clay.friction_angle_rad
+    assert soil.clay.adhesion_pa == 0.0  # the preset itself is untouched (frozen)
+    with pytest.raises(AttributeError):
+        soil.clay.cohesion_pa = 1.0  # type: ignore[misc]
+    assert set(soil.PRESETS) >= {'dry_sand', 'loam', 'clay'}
+    default = SoilModel()
+    assert default.resistance == 'fee' and default.soil == soil.loam
+    assert default.terrain.height_at(0.0, 5.0) == -0.75  # config/excavator.yaml's ground
+
+
+def test_packaged_soil_file_with_the_machines_values_gives_the_defaults():
+    from excavator_dynamics import load_model
+
+    model = load_model()
+    loaded = soil.load_soil(model)
+    assert loaded.config == SoilModel().config
+    assert loaded.width_m == model.params.bucket_width_m
+    assert loaded.terrain.base_height_m == model.params.foundation.ground_height_m
+    with pytest.raises(ConfigError, match=r'soil.yaml: soil.parameters.cohesion_pa: must be >= 0'):
+        soil.load_soil(model, overrides={'parameters': {'cohesion_pa': -3.0}})
+
+
+def test_bench_reports_microseconds():
+    result = soil.bench_soil(200)
+    assert set(result) == {'resistance_force_us', 'advance_us'}
+    assert all(0.0 < value < 1e4 for value in result.values())
+
+
+# ------------------------------------------------------------------------------------------------
+# The full dynamic dig cycle: the lead's Simulator, driven by cylinder forces at 1 kHz
+# ------------------------------------------------------------------------------------------------
+def _open_loop_dig(
+    sim,
+    q_start: np.ndarray,
+    *,
+    curl_n: float = 30e3,
+    lift_n: float = 60e3,
+    t_curl_s: float = 0.8,
+    t_lift_s: float = 1.7,
+) -> dict[str, float]:
+    """From rest at q_start: the static holding forces plus a bucket-curl force, then a boom lift.
+
+    Open loop: the holding forces are computed once at the start of each phase (they include the
+    payload), the increments are constants. Returns the lowest K reached, the largest joint speed.
+    """
+    sim.set_state(q_start, np.zeros(sim.model.dof))
+    slew, hold = sim.holding_command()
+    sim.command(slew_torque_nm=slew, cylinder_forces_n=hold + np.array([0.0, 0.0, curl_n]))
+    n_curl, n_lift = int(round(t_curl_s * sim.rate_hz)), int(round(t_lift_s * sim.rate_hz))
+    z_min, qd_max, energy = math.inf, 0.0, []
+    for i in range(n_curl + n_lift):
+        if i == n_curl:
+            slew, hold = sim.holding_command()
+            sim.command(slew_torque_nm=slew, cylinder_forces_n=hold + np.array([lift_n, 0.0, 5e3]))
+        sim.step()
+        pos, _, _ = sim.model.bucket_tip(sim.q, sim.qd)
+        z_min = min(z_min, float(pos[2]))
+        qd_max = max(qd_max, float(np.abs(sim.qd).max()))
+        energy.append(sim.soil.dissipated_energy_j)
+    return {
+        'z_min': z_min,
+        'qd_max': qd_max,
+        'z_end': float(pos[2]),
+        'energy_monotone': bool(np.all(np.diff(energy) >= 0.0)),
+    }
+
+
+def _dump_aside(sim, q_dump: np.ndarray, seconds: float = 2.0) -> None:
+    """Put the machine in a pose slewed aside with the bucket open, and hold it while it empties."""
+    sim.set_state(q_dump, np.zeros(sim.model.dof))
+    for _ in range(int(seconds * sim.rate_hz)):
+        slew, hold = sim.holding_command()
+        sim.command(slew_torque_nm=slew, cylinder_forces_n=hold)
+        sim.step()
+
+
+def _pose_touching(sim, soil_model: SoilModel, depth_m: float) -> np.ndarray:
+    """The initial pose with the boom angle set so that K is depth_m below the surface above it."""
+    from scipy.optimize import brentq
+
+    q0 = sim.initial_q
+
+    def gap(q2: float) -> float:
+        q = q0.copy()
+        q[sim.model.joint_index.start + 1] = q2
+        pos, _, _ = sim.model.bucket_tip(q, np.zeros(sim.model.dof))
+        return float(pos[2] - (soil_model.terrain.height_at(pos[0], pos[1]) - depth_m))
+
+    i2 = sim.model.joint_index.start + 1
+    q = q0.copy()
+    q[i2] = brentq(gap, q0[i2] - 0.3, q0[i2] + 0.3, xtol=1e-10)
+    return q
+
+
+def test_dynamic_dig_cycle_at_1khz_stable_within_capacity_and_second_cycle_deeper():
+    simulator = pytest.importorskip('excavator_dynamics.simulator')
+    model_mod = pytest.importorskip('excavator_dynamics.model')
+    model = model_mod.load_model()
+    soil_model = SoilModel({'preset': 'loam', 'terrain': {'height_m': -2.1}})
+    sim = simulator.Simulator(model, rate_hz=1000.0, soil=soil_model)
+
+    # cycle 1: from the packaged digging pose, K 0.27 m below the surface
+    q_start = _pose_touching(sim, soil_model, 0.27)
+    r1 = _open_loop_dig(sim, q_start)
+    removed_1 = soil_model.removed_volume_m3
+    assert sim.is_finite()
+    assert r1['qd_max'] < 20.0  # no numerical blow-up
+    assert r1['energy_monotone'] and soil_model.dissipated_energy_j > 0.0
+    assert r1['z_end'] > -0.5  # lifted out of the ground
+    assert 0.03 < removed_1
+    assert 0.0 < soil_model.payload_volume_m3 <= soil_model.heaped_capacity_m3 + 1e-12
+    assert soil_model.payload_mass_kg == pytest.approx(removed_1 * 1800.0, rel=1e-9)
+    bottom_1 = float(soil_model.terrain.heights.min())
+
+    # empty the bucket aside, then cycle 2 from the same place, K again 0.27 m below the surface
+    q_dump = np.array(sim.initial_q)
+    q_dump[model.joint_index] = [1.5, 0.3, 0.436, 0.0]
+    _dump_aside(sim, q_dump)
+    assert soil_model.payload_volume_m3 == pytest.approx(0.0, abs=1e-12)
+    assert soil_model.dumped_volume_m3 == pytest.approx(removed_1, rel=1e-9)
+    q_start_2 = _pose_touching(sim, soil_model, 0.27)
+    r2 = _open_loop_dig(sim, q_start_2)
+    removed_2 = soil_model.removed_volume_m3 - removed_1
+    assert sim.is_finite() and r2['qd_max'] < 20.0
+    assert r2['z_min'] < r1['z_min'] - 0.05  # the bucket starts on the lowered surface
+    assert float(soil_model.terrain.heights.min()) < bottom_1 - 0.05
+    assert removed_2 > 0.5 * removed_1
+    # volume: everything cut is in the bucket or back on the terrain
+    deficit = -soil_model.terrain.volume_m3()
+    assert deficit == pytest.approx(soil_model.payload_volume_m3, abs=0.01 * removed_1)
+
+
+def test_dynamic_dig_converges_with_the_step():
+    """The curl through the soil at 1 kHz and at 4 kHz agree: the 1 kHz step resolves the soil."""
+    simulator = pytest.importorskip('excavator_dynamics.simulator')
+    model_mod = pytest.importorskip('excavator_dynamics.model')
+    model = model_mod.load_model()
+    finals = []
+    for rate in (1000.0, 4000.0):
+        soil_model = SoilModel({'preset': 'clay', 'terrain': {'height_m': -2.1}})
+        sim = simulator.Simulator(model, rate_hz=rate, soil=soil_model)
+        q_start = _pose_touching(sim, soil_model, 0.27)
+        _open_loop_dig(sim, q_start, t_curl_s=0.5, t_lift_s=0.0)
+        finals.append((sim.q.copy(), soil_model.removed_volume_m3))
+    (q1, v1), (q4, v4) = finals
+    np.testing.assert_allclose(q1, q4, atol=0.02)
+    assert v1 == pytest.approx(v4, rel=0.1)
