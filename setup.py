@@ -39,6 +39,7 @@ setup(
         'console_scripts': [
             'excavator_sim = excavator_dynamics.node:main',
             'excavator = excavator_dynamics.cli:main',
+            'excavator_commander = excavator_dynamics.commander:main',
         ],
     },
 )

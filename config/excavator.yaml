@@ -58,7 +58,7 @@ cylinders:
     stiffness_n_m: 2.0e8         # along the cylinder; acts on its joint through (ds/dq)^2 at the limit
     damping_n_s_m: 5.0e6         # damping ratio 0.4 (boom) to 2 (bucket) at the stops
 
-initial_joint_positions_rad: [0.0, -0.1744, 0.436, 0.0]   # the paper's digging pose at t = 0
+initial_joint_positions_rad: [0.0, 0.3, 1.0, -0.4]   # ready to dig: K 0.54 m above the ground, 6.8 m ahead
 
 foundation:
   ground_height_m: -0.75        # world z of the soil surface: C0 is 0.75 m above it

@@ -507,3 +507,28 @@ def repeat_accelerations(count, q, qd, actuators, tip_force, mode, gravity, mass
                             ground_z, grip_k, grip_c, lin_k, lin_c)
         acc += qdd[0]
     return acc
+
+
+@njit(cache=_CACHE)
+def quaternion_xyzw(m):
+    """The unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method).
+
+    scipy's Rotation.from_matrix gives the same values at ~90 µs a call; this runs at every publication.
+    """
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    q = np.empty(4)
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q[0], q[1], q[2], q[3] = (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q[0], q[1], q[2], q[3] = 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q[0], q[1], q[2], q[3] = (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q[0], q[1], q[2], q[3] = (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s
+    if q[3] < 0.0:
+        q = -q
+    return q

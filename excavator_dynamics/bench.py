@@ -1,7 +1,14 @@
-"""`excavator bench`: the speed of the dynamics, printed (a benchmark, never a timed test)."""
+"""`excavator bench`: the speed of the dynamics, the soil model, recording and the node, printed.
+
+Benchmarks, never timed tests. Everything that starts ROS keeps DDS on loopback in its own domain.
+"""
 from __future__ import annotations
 
+import os
+import tempfile
 import time
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -48,6 +55,24 @@ def bench_model(model: ExcavatorModel, *, rate_hz: float = 1000.0, seconds: floa
             'real_time_factor': 1e6 / (step_us * rate_hz)}
 
 
+def bench_soil_coupling(model: ExcavatorModel, *, steps: int = 2000) -> dict[str, float]:
+    """µs per simulator step with and without the soil model (bucket 0.1 m deep in the packaged soil)."""
+    from .simulator import Simulator
+    from .soil import load_soil
+
+    results = {}
+    for name, soil in (('without', None), ('with', load_soil(model))):
+        sim = Simulator(model, soil=soil)
+        if soil is not None:
+            tip_z = model.bucket_tip(sim.q, sim.qd)[0][2]
+            soil = load_soil(model, overrides={'terrain': {'height_m': tip_z + 0.1}})
+            sim = Simulator(model, soil=soil)
+        sim.step(10)
+        results[name] = _best_us(lambda: sim.step(), steps, repeats=3)
+    return {'step_us': results['without'], 'step_with_soil_us': results['with'],
+            'soil_us': results['with'] - results['without']}
+
+
 def bench_pinocchio(model: ExcavatorModel) -> float | None:
     """µs per pin.aba on the exported URDF (rigid tree), or None without pinocchio."""
     try:
@@ -64,8 +89,248 @@ def bench_pinocchio(model: ExcavatorModel) -> float | None:
     return _best_us(lambda: pin.aba(pm, data, qp, v, tau), 20000)
 
 
+def bench_node(duration_s: float = 30.0, *, foundation: str = 'deformable', soil_resistance: str = 'fee',
+               fast_duration_s: float = 5.0,
+               physics_rate_hz: float = 1000.0, publish_rate_hz: float = 250.0,
+               domain_id: int | None = None) -> dict[str, float]:
+    """Measure the node: CPU share and step lateness in real time, then the top real-time factor.
+
+    The node runs in this process, in its own context and domain, loopback only, with every topic published
+    (the soil model gives ``~/terrain``) and no subscriber. With no commander connected it runs the hold
+    policy, the costlier path. The defaults are the issue's targets: deformable foundation, soil on.
+
+    Returns:
+        ``cpu_share`` (process CPU time / wall time over the real-time run: 1.0 = one core),
+        ``lateness_p50_ms``, ``lateness_p99_ms``, ``lateness_max_ms``, ``achieved_rtf_realtime``,
+        ``max_rtf`` (sim time / wall time as fast as possible), and the settings.
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from .node import ExcavatorSimNode, freeze_gc, loopback_only
+
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    loopback_only()
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    overrides = [Parameter('foundation', value=foundation),
+                 Parameter('soil_resistance', value=soil_resistance),
+                 Parameter('physics_rate_hz', value=float(physics_rate_hz)),
+                 Parameter('publish_rate_hz', value=float(publish_rate_hz)),
+                 Parameter('real_time_factor', value=1.0),
+                 Parameter('command_timeout_s', value=0.5)]
+    node = ExcavatorSimNode(context=context, parameter_overrides=overrides, start_physics_thread=False)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        # Warm-up (numba, DDS), then real time.
+        node.step(int(physics_rate_hz))
+        freeze_gc()
+        node.start_physics()
+        time.sleep(1.0)
+        node._lateness_n = 0
+        steps0, wall0, cpu0 = node.total_steps, time.perf_counter(), time.process_time()
+        time.sleep(duration_s)
+        steps1, wall1, cpu1 = node.total_steps, time.perf_counter(), time.process_time()
+        late = node.lateness_s() * 1e3
+        node.set_parameters([Parameter('real_time_factor', value=0.0)])
+        time.sleep(0.5)
+        steps2, wall2 = node.total_steps, time.perf_counter()
+        time.sleep(fast_duration_s)
+        steps3, wall3 = node.total_steps, time.perf_counter()
+    finally:
+        node.stop_physics()
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    dt = 1.0 / physics_rate_hz
+    return {
+        'foundation': foundation,
+        'soil_resistance': soil_resistance,
+        'physics_rate_hz': physics_rate_hz,
+        'publish_rate_hz': publish_rate_hz,
+        'duration_s': duration_s,
+        'cpu_share': (cpu1 - cpu0) / (wall1 - wall0),
+        'lateness_p50_ms': float(np.percentile(late, 50)) if late.size else float('nan'),
+        'lateness_p99_ms': float(np.percentile(late, 99)) if late.size else float('nan'),
+        'lateness_max_ms': float(late.max()) if late.size else float('nan'),
+        'achieved_rtf_realtime': (steps1 - steps0) * dt / (wall1 - wall0),
+        'max_rtf': (steps3 - steps2) * dt / (wall3 - wall2),
+    }
+
+
+def format_node_bench(result: dict[str, float]) -> str:
+    """A human-readable summary of :func:`bench_node`'s result."""
+    r = result
+    return (f'node benchmark ({r["foundation"]} foundation, soil {r["soil_resistance"]}, '
+            f'{r["physics_rate_hz"]:g} Hz physics, '
+            f'{r["publish_rate_hz"]:g} Hz publishing, {r["duration_s"]:g} s real time)\n'
+            f'  CPU share            {100 * r["cpu_share"]:.1f} % of one core\n'
+            f'  step lateness        p50 {r["lateness_p50_ms"]:.3f} ms, p99 {r["lateness_p99_ms"]:.3f} ms, '
+            f'max {r["lateness_max_ms"]:.3f} ms\n'
+            f'  real-time factor     {r["achieved_rtf_realtime"]:.4f} achieved at 1.0\n'
+            f'  as fast as possible  {r["max_rtf"]:.2f} x real time')
+
+
+def bench_recording(duration_s: float = 5.0, *, repeats: int = 5, load_duration_s: float = 60.0,
+                    workdir: str | os.PathLike[str] | None = None) -> dict[str, float]:
+    """Measure recording's CPU cost at 1 kHz physics / 250 Hz publication, and ``bag.load`` of 60 s.
+
+    The digging-cycle loop (physics, the control law at 250 Hz, a snapshot per publication) runs
+    ``duration_s`` of sim time as fast as possible without and with a Recorder, ``repeats`` times each,
+    interleaved; the best process CPU time (all threads) of each is kept. Then ``bag.load`` is timed on a
+    ``load_duration_s`` recording made by :func:`simulate`.
+
+    Returns:
+        ``cpu_s_without``, ``cpu_s_with``, ``overhead_fraction`` (with / without - 1; the loop without ROS,
+        so a node's own publishing cost makes its relative overhead smaller), ``recorder_cpu_us_per_publication``,
+        ``writer_thread_us_per_publication``, ``load_s``, ``load_messages``, ``load_duration_s``.
+    """
+    from excavator_dynamics import bag
+    from excavator_dynamics.model import load_model
+    from excavator_dynamics.recorder import Recorder
+    from excavator_dynamics.simulator import Simulator
+
+    model = load_model()
+    from .scenarios import feedforward_pd, get_scenario, pd_gains, simulate
+
+    sc = get_scenario('digging_cycle')
+    tmp = Path(tempfile.mkdtemp(prefix='excavator_bench_') if workdir is None else workdir)
+    gains = pd_gains(model, sc.reference)
+    q0 = np.array([c[0] for c in sc.reference.coefficients])
+    writer_cpu: list[float] = []
+    main_cpu: dict[bool, list[float]] = {False: [], True: []}
+
+    def run(path: Path | None, steps: int) -> float:
+        sim = Simulator(model, rate_hz=1000.0, initial_joint_positions=q0)
+        rec = Recorder(path, model=model) if path is not None else None
+        c0 = time.process_time()
+        m0 = time.thread_time()
+        for step in range(steps):
+            if step % 4 == 0:
+                snap = sim.snapshot()
+                if rec is not None:
+                    rec.write(step * 1_000_000, snap)
+                slew, cyl = feedforward_pd(model, sim.time_s, sim.q, sim.qd, reference=sc.reference,
+                                           gains=gains)
+                sim.command(slew_torque_nm=slew, cylinder_forces_n=cyl)
+                if rec is not None:
+                    rec.record_applied_command(sim.step_count, slew, cyl, time_ns=step * 1_000_000)
+            sim.step(1)
+        main_cpu[rec is not None].append(time.thread_time() - m0)
+        if rec is not None:
+            rec.close()
+            writer_cpu.append(rec.writer_cpu_s)
+        return time.process_time() - c0
+
+    steps = round(duration_s * 1000)
+    run(None, 200)                                  # warm up (numba, caches)
+    run(tmp / 'bench_rec.mcap', 200)
+    writer_cpu.clear()
+    main_cpu[False].clear()
+    main_cpu[True].clear()
+    without, with_rec = [], []
+    for _ in range(repeats):
+        without.append(run(None, steps))
+        with_rec.append(run(tmp / 'bench_rec.mcap', steps))
+    best_without, best_with = min(without), min(with_rec)
+    pubs = duration_s * 250.0
+    long_path = tmp / 'bench_load.mcap'
+    simulate(sc, long_path, progress=False, duration_s=load_duration_s)
+    load_s = bag.bench_load(long_path, repeats=3)
+    n = bag.info(long_path).message_count
+    return {'cpu_s_without': best_without, 'cpu_s_with': best_with,
+            'overhead_fraction': best_with / best_without - 1.0,
+            'recorder_cpu_us_per_publication': (best_with - best_without) / pubs * 1e6,
+            'writer_thread_us_per_publication': min(writer_cpu) / pubs * 1e6,
+            'main_thread_s_without': min(main_cpu[False]), 'main_thread_s_with': min(main_cpu[True]),
+            'load_s': load_s, 'load_messages': float(n), 'load_duration_s': load_duration_s}
+
+
+def bench_node_recording(duration_s: float = 5.0, *, foundation: str = 'rigid', repeats: int = 2,
+                         domain_id: int | None = None) -> dict[str, float]:
+    """The issue's measure: CPU of the ``excavator_sim`` node in real time (1 kHz physics, 250 Hz
+    publication, every topic, no subscriber, hold fallback) without and with a Recorder attached.
+
+    Needs rclpy. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall, best of
+    ``repeats``), ``node_overhead_fraction`` and ``publish_rate_hz_with`` (what the node kept up with).
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from excavator_dynamics.model import load_model
+    from excavator_dynamics.node import ExcavatorSimNode, loopback_only
+    from excavator_dynamics.recorder import Recorder
+
+    loopback_only()
+    domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0) if domain_id is None else domain_id
+    tmp = Path(tempfile.mkdtemp(prefix='excavator_bench_node_'))
+    model = load_model(foundation=foundation)
+
+    def run(record: bool) -> tuple[float, float]:
+        context = rclpy.context.Context()
+        rclpy.init(context=context, domain_id=domain)
+        rec = Recorder(tmp / 'node.mcap', model=model) if record else None
+        overrides = [Parameter('foundation', value=foundation), Parameter('physics_rate_hz', value=1000.0),
+                     Parameter('publish_rate_hz', value=250.0), Parameter('real_time_factor', value=1.0)]
+        node = ExcavatorSimNode(context=context, parameter_overrides=overrides, start_physics_thread=False,
+                                recorder=rec)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        try:
+            node.step(1000)                     # warm up
+            node.start_physics()
+            time.sleep(1.0)
+            n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
+            time.sleep(duration_s)
+            n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
+        finally:
+            node.stop_physics()
+            if rec is not None:
+                rec.close()
+            executor.shutdown()
+            spinner.join(timeout=5.0)
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        return (cpu1 - cpu0) / (wall1 - wall0), (n1 - n0) / (wall1 - wall0)
+
+    without, with_rec = [], []
+    for _ in range(repeats):
+        without.append(run(False))
+        with_rec.append(run(True))
+    a, b = min(x[0] for x in without), min(x[0] for x in with_rec)
+    return {'node_cpu_share_without': a, 'node_cpu_share_with': b, 'node_overhead_fraction': b / a - 1.0,
+            'publish_rate_hz_with': min(x[1] for x in with_rec), 'node_duration_s': duration_s}
+
+
+def format_recording_bench(result: Mapping[str, float]) -> str:
+    """Two lines for ``excavator bench``."""
+    node = ''
+    if 'node_overhead_fraction' in result:
+        node = (f'recording on the node (1 kHz physics, 250 Hz publication, real time): CPU '
+                f'{result["node_cpu_share_without"]:.3f} -> {result["node_cpu_share_with"]:.3f} cores, '
+                f'+{100 * result["node_overhead_fraction"]:.1f} % (budget 15 %)\n')
+    return node + (f'recording (1 kHz physics, 250 Hz publication): CPU +{100 * result["overhead_fraction"]:.1f} % '
+            f'of the ROS-free loop ({result["recorder_cpu_us_per_publication"]:.0f} us per publication, '
+            f'writer thread {result["writer_thread_us_per_publication"]:.0f} us; budget 15 % of the node)\n'
+            f'bag.load of a {result["load_duration_s"]:.0f} s recording ({result["load_messages"]:.0f} '
+            f'messages): {result["load_s"]:.2f} s (budget 2 s)')
+
+
 def main(*, rate_hz: float = 1000.0) -> None:
-    """Print the benchmark table for the rigid and the deformable model."""
+    """Print the dynamics (rigid, deformable, soil) and the recording benchmarks."""
     print(f'excavator bench: one process, RK4 at {rate_hz:g} Hz, best of repeated runs')
     pin_us = bench_pinocchio(load_model())
     for foundation in ('rigid', 'deformable'):
@@ -73,7 +338,14 @@ def main(*, rate_hz: float = 1000.0) -> None:
         print(f'  {foundation:10s} dof {4 if foundation == "rigid" else 10:2d}: '
               f'evaluation {r["eval_us"]:6.2f} µs compiled ({r["eval_call_us"]:5.2f} µs as one Python call), '
               f'RK4 step {r["step_us"]:6.2f} µs, real-time factor {r["real_time_factor"]:6.1f}x')
+        if foundation == 'deformable':
+            soil = bench_soil_coupling(load_model(foundation=foundation))
+            share = soil['soil_us'] / (4 * r['eval_call_us'])
+            print(f'  soil model (FEE, bucket 0.1 m deep, default terrain): simulator step '
+                  f'{soil["step_us"]:6.2f} -> {soil["step_with_soil_us"]:6.2f} µs, +{soil["soil_us"]:5.2f} µs a step '
+                  f'= {100 * share:4.1f} % of one evaluation (the force is held over the step\'s four)')
         if foundation == 'rigid' and pin_us is not None:
             print(f'  pinocchio aba on the exported URDF: {pin_us:5.2f} µs per call; '
                   f'our compiled evaluation / aba = {r["eval_us"] / pin_us:4.2f}, '
                   f'one Python call / aba = {r["eval_call_us"] / pin_us:4.2f}')
+    print(format_recording_bench(bench_recording()))

@@ -46,7 +46,18 @@ def cmd_urdf(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
+    if args.node:
+        print(bench.format_node_bench(bench.bench_node(args.duration_s, foundation=args.foundation)))
+        print(bench.format_recording_bench(bench.bench_node_recording(foundation=args.foundation)).split('\n')[0])
+        return 0
     bench.main(rate_hz=args.rate_hz)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    run_demo(real_time_factor=args.real_time_factor, foundation=args.foundation, soil_resistance=args.soil)
     return 0
 
 
@@ -62,9 +73,21 @@ def build_parser() -> argparse.ArgumentParser:
     _model_args(p)
     p.add_argument('--out', '-o', help='file to write (default: standard output)')
     p.set_defaults(func=cmd_urdf)
-    p = sub.add_parser('bench', help='print the speed of the dynamics')
+    p = sub.add_parser('bench', help='print the speed of the dynamics (and with --node, of the ROS node)')
     p.add_argument('--rate-hz', type=float, default=1000.0, help='physics rate (default: 1000)')
+    p.add_argument('--node', action='store_true', help='run the node 30 s in real time, then as fast as possible')
+    p.add_argument('--duration-s', type=float, default=30.0, help='--node: real-time run length (default: 30)')
+    p.add_argument('--foundation', default='deformable', choices=('rigid', 'deformable'),
+                   help='--node: the foundation (default: deformable)')
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser('demo', help="the node driving the paper's digging cycle with the example commander")
+    p.add_argument('--real-time-factor', type=float, default=1.0, help='1 = real time (default), 0 = lock-step')
+    p.add_argument('--foundation', default='rigid', choices=('rigid', 'deformable'))
+    p.add_argument('--soil', default='paper', choices=('paper', 'fee', 'none'),
+                   help="digging resistance (default: paper, the example's F_w(t))")
+    p.set_defaults(func=cmd_demo)
+    from .bag import add_subcommands
+    add_subcommands(sub)
     return parser
 
 

@@ -14,19 +14,20 @@ import numpy as np
 
 from ._kernel import njit
 from .model import ExcavatorModel
+from .scenarios import JointReference
 
 DURATION_S = 3.0
 Q2_RAD = -0.1744
 Q3_RAD = 0.436
 
 
+# q1 = 0, q2 and q3 held, q4 = 0.1744 t^3 - 0.7848 t^2 (coefficients of t^0, t^1, ...)
+REFERENCE = JointReference(((0.0,), (Q2_RAD,), (Q3_RAD,), (0.0, 0.0, -0.7848, 0.1744)), DURATION_S)
+
+
 def trajectory(t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The prescribed joint motion: q, qd, qdd (4,) at time t_s."""
-    t = t_s
-    q = np.array([0.0, Q2_RAD, Q3_RAD, 0.1744 * t**3 - 0.7848 * t**2])
-    qd = np.array([0.0, 0.0, 0.0, 3 * 0.1744 * t**2 - 2 * 0.7848 * t])
-    qdd = np.array([0.0, 0.0, 0.0, 6 * 0.1744 * t - 2 * 0.7848])
-    return q, qd, qdd
+    """The prescribed joint motion: q, qd, qdd (4,) at time t_s (held after 3 s)."""
+    return REFERENCE(t_s)
 
 
 @njit(cache=True)

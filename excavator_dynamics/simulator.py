@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import _kernel as k
 from .model import ExcavatorModel
@@ -57,7 +56,8 @@ class Snapshot:
 
 
 def _quaternion_xyzw(rotation_paper: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R_REP_PAPER @ rotation_paper @ R_REP_PAPER.T).as_quat()
+    """The REP 103 quaternion of a rotation given in the paper's frames."""
+    return k.quaternion_xyzw(R_REP_PAPER @ rotation_paper @ R_REP_PAPER.T)
 
 
 class Simulator:

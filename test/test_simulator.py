@@ -93,3 +93,14 @@ def test_urdf_has_the_models_tree_masses_and_rep103_axes(model):
     assert lower == pytest.approx(model.joint_limits_rad[3, 0])
     # the boom's x forward in REP 103 = the paper's eta
     assert joints['arm'].find('origin').get('xyz') == '5.16 0 0'
+
+
+def test_quaternions_agree_with_scipy():
+    from excavator_dynamics import _kernel as k
+
+    for _ in range(200):
+        r = Rotation.random(random_state=np.random.default_rng(_))
+        q = k.quaternion_xyzw(r.as_matrix())
+        expected = r.as_quat()
+        expected = expected if expected[3] >= 0 else -expected
+        np.testing.assert_allclose(q, expected, atol=1e-12)

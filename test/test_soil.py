@@ -683,10 +683,10 @@ def test_dynamic_dig_cycle_at_1khz_stable_within_capacity_and_second_cycle_deepe
     simulator = pytest.importorskip('excavator_dynamics.simulator')
     model_mod = pytest.importorskip('excavator_dynamics.model')
     model = model_mod.load_model()
-    soil_model = SoilModel({'preset': 'loam', 'terrain': {'height_m': -2.1}})
+    soil_model = SoilModel({'preset': 'loam'})   # flat ground at -0.75 m, the tracks' level
     sim = simulator.Simulator(model, rate_hz=1000.0, soil=soil_model)
 
-    # cycle 1: from the packaged digging pose, K 0.27 m below the surface
+    # cycle 1: from the packaged ready pose with the boom lowered until K is 0.27 m below the surface
     q_start = _pose_touching(sim, soil_model, 0.27)
     r1 = _open_loop_dig(sim, q_start)
     removed_1 = soil_model.removed_volume_m3
@@ -724,7 +724,7 @@ def test_dynamic_dig_converges_with_the_step():
     model = model_mod.load_model()
     finals = []
     for rate in (1000.0, 4000.0):
-        soil_model = SoilModel({'preset': 'clay', 'terrain': {'height_m': -2.1}})
+        soil_model = SoilModel({'preset': 'clay'})
         sim = simulator.Simulator(model, rate_hz=rate, soil=soil_model)
         q_start = _pose_touching(sim, soil_model, 0.27)
         _open_loop_dig(sim, q_start, t_curl_s=0.5, t_lift_s=0.0)

@@ -1,0 +1,232 @@
+"""Example commander node: drives the paper's digging cycle (Section 5) on the ``excavator_sim`` node.
+
+Reference (rigid foundation, 0 <= t <= 3 s): q1 = 0, q2 = -0.1744, q3 = 0.436 (held),
+q4 = 0.1744 t^3 - 0.7848 t^2 (rad).
+
+Control, on every joint state received (``publish_rate_hz`` of the sim, in sim time):
+
+    tau = ID(q_ref, qd_ref, qdd_ref) + Kp (q_ref - q) + Kd (qd_ref - qd)     # inverse dynamics + PD
+          - J_K(q)^T F_K                                                      # measured digging force
+    (slew_torque, cylinder_forces) = actuator_forces(q, tau)                  # joint torques -> actuators
+
+F_K is the latest ``~/bucket_tip_wrench`` of the sim (the digging resistance at K, bucket axes), turned to
+world axes with the bucket's rotation from the commander's model at the measured q
+(``tip_force_feedforward=False`` leaves it to the PD).
+
+The law is :func:`excavator_dynamics.scenarios.feedforward_pd`, the one the offline scenarios use.
+``ID`` is ``model.inverse_dynamics`` of the commander's own model (rigid foundation: on the deformable one
+it is a model error that the PD absorbs); Kp = M_jj wn^2, Kd = 2 zeta wn M_jj with M_jj the diagonal of
+the mass matrix at the start pose. The command is published on the sim's ``~/cylinder_forces`` and
+``~/slew_torque`` and applies from the sim's next step. Time is the stamps' sim time from the first joint
+state received.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+import msg_conversions as mc
+from excavator_dynamics import topics as tp
+from excavator_dynamics.scenarios import JointReference, digging_cycle_reference, feedforward_pd, pd_gains
+from excavator_dynamics.node import topic_qos, topic_type
+from excavator_dynamics.paper import DURATION_S as PAPER_DURATION_S
+from excavator_dynamics.urdf import R_REP_PAPER
+
+@dataclass
+class CycleSummary:
+    """What a run of the digging cycle achieved."""
+
+    duration_s: float = 0.0                      # sim time covered by the samples
+    samples: int = 0
+    joint_names: tuple[str, ...] = ('slew', 'boom', 'arm', 'bucket')
+    rms_error_rad: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    max_error_rad: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    mean_cylinder_forces_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    peak_cylinder_forces_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    mean_slew_torque_nm: float = float('nan')
+    wall_s: float = float('nan')
+    real_time_factor: float = float('nan')      # sim s per wall s: slope of stamps over receipt times
+
+    def format(self) -> str:
+        """A human-readable table."""
+        lines = [f'digging cycle: {self.duration_s:.3f} s of sim time in {self.wall_s:.3f} s of wall time '
+                 f'(real-time factor {self.real_time_factor:.3f}), {self.samples} samples',
+                 '  joint    RMS error (rad)  max error (rad)']
+        for i, name in enumerate(self.joint_names):
+            lines.append(f'  {name:<8} {self.rms_error_rad[i]:15.3e}  {self.max_error_rad[i]:15.3e}')
+        lines.append('  cylinder   mean force (kN)  peak |force| (kN)')
+        for i, name in enumerate(('boom', 'arm', 'bucket')):
+            lines.append(f'  {name:<10} {self.mean_cylinder_forces_n[i] / 1e3:15.2f}  '
+                         f'{self.peak_cylinder_forces_n[i] / 1e3:17.2f}')
+        lines.append(f'  slew torque, mean {self.mean_slew_torque_nm / 1e3:.3f} kN m')
+        return '\n'.join(lines)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+
+
+class DiggingCommander(Node):
+    """Inverse-dynamics feed-forward + PD on the joint error, along the paper's digging cycle.
+
+    Args:
+        node_name: the node's name.
+        sim_node_name: the sim node's name (its ``~/`` command topics are addressed by it).
+        namespace: the namespace of both nodes.
+        context: the rclpy context.
+        model: the model for the feed-forward (default: ``load_model()``, rigid foundation).
+        duration_s: length of the cycle (s of sim time); the commander stops commanding after it.
+        frequency_hz, damping_ratio: the PD's natural frequency and damping ratio.
+        reference: the joint targets (default: the paper's digging cycle).
+        tip_force_feedforward: add the measured digging force at K to the feed-forward.
+    """
+
+    def __init__(self, node_name: str = 'excavator_commander', *, sim_node_name: str = tp.NODE_NAME,
+                 namespace: str | None = None, context: rclpy.context.Context | None = None,
+                 model: Any = None, duration_s: float = PAPER_DURATION_S, frequency_hz: float = 3.0,
+                 damping_ratio: float = 1.0, reference: JointReference | None = None,
+                 tip_force_feedforward: bool = True) -> None:
+        super().__init__(node_name, namespace=namespace, context=context)
+        if model is None:
+            from excavator_dynamics.model import load_model
+            model = load_model()
+        self.model = model
+        self.duration_s = float(duration_s)
+        self.reference = digging_cycle_reference() if reference is None else reference
+        self.gains = pd_gains(model, self.reference, frequency_hz=frequency_hz, damping_ratio=damping_ratio)
+        ns = namespace or '/'
+        self._names = tuple(model.joint_names)
+        self._js_topic = tp.resolve('joint_states', node_name=sim_node_name, namespace=ns)
+        self.create_subscription(topic_type('joint_states'), self._js_topic, self.on_joint_state,
+                                 topic_qos('joint_states'))
+        self.cylinder_forces_pub = self.create_publisher(
+            topic_type('cylinder_forces'),
+            tp.resolve(tp.BY_KEY['cylinder_forces'].name, node_name=sim_node_name, namespace=ns),
+            topic_qos('cylinder_forces'))
+        self.slew_torque_pub = self.create_publisher(
+            topic_type('slew_torque'),
+            tp.resolve(tp.BY_KEY['slew_torque'].name, node_name=sim_node_name, namespace=ns),
+            topic_qos('slew_torque'))
+        self._cyl_msg = mc.cylinder_forces_msg(np.zeros(3))
+        self.tip_force_bucket_n = np.zeros(3)     # REP 103 axes of the bucket link, at K
+        if tip_force_feedforward:
+            key = 'bucket_tip_wrench'
+            self.create_subscription(
+                topic_type(key), tp.resolve(tp.BY_KEY[key].name, node_name=sim_node_name, namespace=ns),
+                self.on_tip_wrench, topic_qos(key))
+        self.t0_ns: int | None = None
+        self.done = False
+        self._wall0 = 0.0
+        self._wall1 = 0.0
+        self._t_s: list[float] = []
+        self._wall_s: list[float] = []
+        self._err: list[np.ndarray] = []
+        self._cyl: list[np.ndarray] = []
+        self._slew: list[float] = []
+
+    def _full(self, q_joints: np.ndarray) -> np.ndarray:
+        if self.model.dof == 4:
+            return q_joints
+        q = np.zeros(self.model.dof)
+        q[self.model.joint_index] = q_joints
+        return q
+
+    @property
+    def connected(self) -> bool:
+        """True once the sim's joint states and command topics are matched."""
+        return (self.cylinder_forces_pub.get_subscription_count() > 0
+                and self.slew_torque_pub.get_subscription_count() > 0
+                and self.count_publishers(self._js_topic) > 0)
+
+    def on_tip_wrench(self, msg: Any) -> None:
+        self.tip_force_bucket_n = mc.wrench_to_arrays(msg)[0]
+
+    def tip_force_world_n(self, q_full: np.ndarray, qd_full: np.ndarray) -> np.ndarray:
+        """The measured digging force in the paper's world frame Oxyz (N)."""
+        rotation = self.model.bucket_tip(q_full, qd_full)[2]             # bucket -> world, paper frames
+        return rotation @ (R_REP_PAPER.T @ self.tip_force_bucket_n)
+
+    def command_for(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """The control law: (slew_torque_nm, cylinder_forces_n, joint error) at ``t_s`` from the state."""
+        q_full, qd_full = self._full(q), self._full(qd)
+        slew, cyl = feedforward_pd(self.model, t_s, q_full, qd_full, reference=self.reference,
+                                   gains=self.gains)
+        if self.tip_force_bucket_n.any():
+            force = self.tip_force_world_n(q_full, qd_full)
+            tau_tip = -(self.model.tip_jacobian(q_full).T @ force)[self.model.joint_index]
+            slew_tip, cyl_tip = self.model.actuator_forces(q_full, tau_tip)
+            slew, cyl = slew + slew_tip, cyl + cyl_tip
+        return float(slew), np.asarray(cyl, dtype=float), self.reference(t_s)[0] - q
+
+    def on_joint_state(self, msg: Any) -> None:
+        if self.done:
+            return
+        t_ns = mc.ns_from_stamp(msg.header.stamp)
+        if self.t0_ns is None:
+            self.t0_ns = t_ns
+            self._wall0 = time.perf_counter()
+        t_s = (t_ns - self.t0_ns) * 1e-9
+        q, qd, _ = mc.joint_state_to_arrays(msg, self._names)
+        slew, cyl, err = self.command_for(t_s, q, qd)
+        self._t_s.append(t_s)
+        self._wall_s.append(time.perf_counter() - self._wall0)
+        self._err.append(err)
+        if t_s >= self.duration_s:
+            self.done = True
+            self._wall1 = time.perf_counter()
+            self.get_logger().info(f'digging cycle done at sim time {t_ns * 1e-9:.3f} s')
+            return
+        self.cylinder_forces_pub.publish(mc.cylinder_forces_msg(cyl, msg=self._cyl_msg))
+        self.slew_torque_pub.publish(mc.slew_torque_msg(slew))
+        self._cyl.append(cyl)
+        self._slew.append(slew)
+
+    def summary(self) -> CycleSummary:
+        """The summary of the samples so far."""
+        s = CycleSummary(joint_names=self._names)
+        if not self._err:
+            return s
+        err = np.abs(np.array(self._err))
+        s.samples = len(self._err)
+        s.duration_s = self._t_s[-1]
+        s.rms_error_rad = np.sqrt(np.mean(err ** 2, axis=0))
+        s.max_error_rad = err.max(axis=0)
+        if self._cyl:
+            cyl = np.array(self._cyl)
+            s.mean_cylinder_forces_n = cyl.mean(axis=0)
+            s.peak_cylinder_forces_n = np.abs(cyl).max(axis=0)
+            s.mean_slew_torque_nm = float(np.mean(self._slew))
+        wall1 = self._wall1 if self.done else time.perf_counter()
+        s.wall_s = wall1 - self._wall0
+        # The slope of sim time over receipt time: insensitive to the first message's delivery delay.
+        if len(self._t_s) > 2 and self._wall_s[-1] > self._wall_s[0]:
+            s.real_time_factor = float(np.polyfit(self._wall_s, self._t_s, 1)[0])
+        return s
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the commander against a running ``excavator_sim``; print the summary when the cycle is done."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DiggingCommander()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.done:
+            executor.spin_once(timeout_sec=0.1)
+        print(node.summary().format())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

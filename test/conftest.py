@@ -1,0 +1,29 @@
+"""Test set-up: DDS on loopback and a ROS domain id per test, before anything imports rclpy.
+
+Domain ids come from $EXCAVATOR_TEST_DOMAINS (``lo-hi``, default 20-39), one per test (the ``ros_domain_id``
+fixture, which the harness also draws from), starting at an offset from the process id so that two runs at
+once rarely meet. The harness (excavator_dynamics.testing) forces the same environment itself.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_LOCALHOST_ONLY'] = '1'
+os.environ.setdefault('EXCAVATOR_TEST_DOMAINS', '20-39')
+_lo = int(os.environ['EXCAVATOR_TEST_DOMAINS'].split('-')[0])
+os.environ['ROS_DOMAIN_ID'] = str(_lo)
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def ros_domain_id() -> int:
+    """A ROS domain id of this test's own, set as $ROS_DOMAIN_ID while the test runs (autouse)."""
+    from excavator_dynamics.testing import next_domain_id
+    domain = next_domain_id()
+    old = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    yield domain
+    if old is not None:
+        os.environ['ROS_DOMAIN_ID'] = old

@@ -1,0 +1,336 @@
+"""The excavator_sim node through the launch-free harness (excavator_dynamics.testing).
+
+Every test runs the node and a probe in their own context and ROS domain, loopback only. Tests that need
+exact numbers run paused and advance sim time step by step, so they don't depend on the machine's speed.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from std_msgs.msg import Float64, Float64MultiArray
+
+import msg_conversions as mc
+from excavator_dynamics.model import load_model
+from excavator_dynamics.testing import SimHarness
+
+START = load_model().params.initial_joint_positions_rad.copy()   # the node's default start pose
+
+
+def stamp_ns(msg) -> int:
+    return mc.ns_from_stamp(msg.header.stamp)
+
+
+def positions(msg) -> np.ndarray:
+    return np.array(msg.position)
+
+
+@pytest.fixture(scope='module')
+def model():
+    return load_model()
+
+
+def static_forces(model, q=START):
+    return model.actuator_forces(q, model.inverse_dynamics(q, np.zeros(4), np.zeros(4)))
+
+
+def test_joint_states_at_the_configured_rate_with_sim_time_stamps():
+    with SimHarness({'publish_rate_hz': 250.0}, paused=False) as h:
+        msgs = h.wait_for_count('joint_states', 60)
+        stamps = np.array([stamp_ns(m) for m in msgs])
+        assert list(msgs[0].name) == ['slew', 'boom', 'arm', 'bucket']
+        assert all(len(m.position) == len(m.velocity) == len(m.effort) == 4 for m in msgs)
+        # Every stamp is a whole number of publication periods of sim time, with none missing.
+        assert np.all(stamps % 4_000_000 == 0)
+        assert np.all(np.diff(stamps) == 4_000_000)
+        clocks = [mc.ns_from_stamp(c.clock) for c in h.messages('clock')]
+        assert set(stamps[:10]) <= set(clocks) or clocks[-1] >= stamps[-1] - 4_000_000
+        rtf = h.wait_for_message('real_time_factor', timeout_s=5.0).data
+        assert rtf > 0.0
+
+
+def test_paused_step_publishes_every_period_exactly():
+    with SimHarness({'publish_rate_hz': 100.0}) as h:
+        for _ in range(5):
+            h.step(10)
+        stamps = [stamp_ns(m) for m in h.messages('joint_states')]
+        assert stamps == [10_000_000 * k for k in range(1, 6)]
+        last = h.step(3)   # not a publication step: the state after it is published all the same
+        assert stamp_ns(last) == 53_000_000
+
+
+def test_constant_boom_force_moves_the_boom_as_the_model_says(model):
+    from excavator_dynamics.simulator import Simulator
+    slew, cyl = static_forces(model)
+    command = np.array(cyl) + np.array([40e3, 0.0, 0.0])   # 40 kN more than holding on the boom
+    n = 400
+    offline = Simulator(model, rate_hz=1000.0, initial_joint_positions=START)
+    offline.command(slew_torque_nm=0.0, cylinder_forces_n=command)
+    offline.step(n)
+    with SimHarness({'publish_rate_hz': 100.0}) as h:
+        h.command(cylinder_forces_n=command, slew_torque_nm=0.0)
+        js = h.step(n)
+    q = positions(js)
+    np.testing.assert_allclose(q, offline.q[model.joint_index], rtol=0, atol=1e-9)
+    assert abs(q[1] - START[1]) > 0.01   # the boom really moved
+
+
+def test_hold_keeps_the_pose_for_10_s_of_sim_time(model):
+    params = {'publish_rate_hz': 10.0, 'command_timeout_s': 0.5}
+    with SimHarness(params) as h:
+        slew, cyl = static_forces(model)
+        # A slow motion, then the commander falls silent: the timeout latches the pose and holds it.
+        h.command(cylinder_forces_n=np.array(cyl) + [3e3, 0.0, 0.0], slew_torque_nm=0.0)
+        h.step(300)
+        assert h.node.held_pose is None
+        h.step(300)                                  # past the 0.5 s timeout
+        held = h.node.held_pose
+        assert held is not None and h.node.timeout_count == 1
+        h.clear('joint_states')
+        for _ in range(100):                         # 10 s of sim time, one message every 0.1 s
+            h.step(100)
+        msgs = h.messages('joint_states')
+        assert len(msgs) == 100
+        error = np.max([np.abs(positions(m) - held) for m in msgs])
+        assert error < 1e-3, f'the pose drifted {error:.2e} rad from the held pose'
+        assert np.max(np.abs(msgs[-1].velocity)) < 1e-3
+
+
+def test_hold_from_start_and_zero_policy_for_contrast():
+    with SimHarness({'publish_rate_hz': 10.0}) as h:
+        js = h.step(2000)
+        assert np.max(np.abs(positions(js) - START)) < 1e-6
+    with SimHarness({'publish_rate_hz': 10.0, 'command_timeout_policy': 'zero'}) as h:
+        js = h.step(2000)
+        assert np.max(np.abs(positions(js) - START)) > 1e-2   # with no force the front sinks
+
+
+def test_bad_commands_are_dropped_and_the_node_keeps_publishing():
+    with SimHarness({'publish_rate_hz': 100.0}) as h:
+        h.step(10)
+        before = positions(h.latest('joint_states'))
+        bad_cylinders = [[1.0, 2.0], [float('nan'), 0.0, 0.0], [0.0, float('inf'), 0.0], [0.0, 0.0, 5.0e6]]
+        for data in bad_cylinders:
+            h.publish('cylinder_forces', Float64MultiArray(data=data))
+        for torque in (float('nan'), 1.0e9):
+            h.publish('slew_torque', Float64(data=torque))
+        h.wait_for(lambda: h.node.rejected_command_count == 6, what='6 rejected commands')
+        assert h.node.accepted_command_count == 0
+        js = h.step(100)                             # still stepping, still publishing, still holding
+        assert stamp_ns(js) == 110_000_000
+        assert h.node.held_pose is not None
+        np.testing.assert_allclose(positions(js), before, atol=1e-9)
+    with SimHarness({'publish_rate_hz': 250.0}, paused=False) as h:
+        h.wait_for_count('joint_states', 5)
+        for i in range(1, 21):
+            h.publish('cylinder_forces', Float64MultiArray(data=[float('nan')] * 3))
+            h.wait_for(lambda i=i: h.node.rejected_command_count == i, what=f'{i} rejected commands')
+        assert h.node.accepted_command_count == 0 and h.node.held_pose is not None
+        n = len(h.messages('joint_states'))
+        h.wait_for_count('joint_states', n + 25)     # the running sim kept publishing
+
+
+def test_pause_reset_and_a_monotonic_clock(model):
+    with SimHarness({'publish_rate_hz': 250.0}, paused=False) as h:
+        h.wait_for_count('clock', 20)
+        assert h.pause(True).success
+        time.sleep(0.05)
+        frozen = h.node.sim_time_ns
+        time.sleep(0.2)
+        assert h.node.sim_time_ns == frozen           # no sim time passes while paused
+        assert h.pause(False).success
+        h.wait_for_message('clock', lambda c: mc.ns_from_stamp(c.clock) > frozen)
+        # Drive the boom away, then reset.
+        slew, cyl = static_forces(model)
+        h.command(cylinder_forces_n=np.array(cyl) + [60e3, 0.0, 0.0], slew_torque_nm=0.0)
+        h.wait_for_message('joint_states', lambda m: abs(m.position[1] - START[1]) > 1e-3)
+        t_before_reset = h.node.sim_time_ns
+        response = h.reset()
+        assert response.success
+        h.wait_for_message('joint_states', lambda m: stamp_ns(m) >= t_before_reset
+                           and np.max(np.abs(positions(m) - START)) < 1e-9)
+        h.wait_for_message('clock', lambda c: mc.ns_from_stamp(c.clock) > t_before_reset + 40_000_000)
+        clocks = [mc.ns_from_stamp(c.clock) for c in h.messages('clock')]
+        assert np.all(np.diff(clocks) > 0), 'the /clock went backwards or repeated'
+        stamps = [stamp_ns(m) for m in h.messages('joint_states')]
+        assert np.all(np.diff(stamps) >= 0)
+
+
+def _run_sequence(h: SimHarness, sequence, *, via_topic: bool) -> list[tuple[bytes, bytes, bytes]]:
+    out = []
+    for forces, slew, steps in sequence:
+        h.command(cylinder_forces_n=forces, slew_torque_nm=slew)
+        if via_topic:
+            target = h.node.sim_time_ns + steps * 1_000_000
+            h.publish('step', mc.step_msg(steps))
+            js = h.wait_for_message('joint_states', lambda m, t=target: stamp_ns(m) == t)
+        else:
+            js = h.step(steps)
+        out.append((np.array(js.position).tobytes(), np.array(js.velocity).tobytes(),
+                    np.array(js.effort).tobytes()))
+    return out
+
+
+def test_determinism_paused_and_stepped_gives_bit_identical_states(model):
+    slew, cyl = static_forces(model)
+    cyl = np.array(cyl)
+    sequence = [(cyl + [30e3, 0, 0], 0.0, 37), (cyl + [0, 5e3, -2e3], 1e3, 100),
+                (cyl + [-20e3, -5e3, 3e3], -1e3, 13), (cyl, 0.0, 250)]
+    with SimHarness({'publish_rate_hz': 250.0}) as h:
+        first = _run_sequence(h, sequence, via_topic=False)
+        h.reset()
+        again = _run_sequence(h, sequence, via_topic=False)
+        h.reset()
+        by_topic = _run_sequence(h, sequence, via_topic=True)    # ~/step, as another process would
+    with SimHarness({'publish_rate_hz': 250.0}) as h:
+        fresh = _run_sequence(h, sequence, via_topic=False)
+    assert first == again == by_topic == fresh
+    assert first[0] != first[1]                                  # and the states did change
+
+
+def test_divergence_is_caught_within_a_step_and_reset(model):
+    slew, cyl = static_forces(model)
+    with SimHarness({'publish_rate_hz': 100.0, 'divergence_speed_limit': 0.05}) as h:
+        h.command(cylinder_forces_n=np.array(cyl) + [200e3, 0, 0], slew_torque_nm=0.0)
+        h.step(300)
+        assert h.node.divergence_count >= 1
+        for m in h.messages('joint_states'):                     # nothing past the bound was published
+            assert np.max(np.abs(m.velocity)) <= 0.05
+        js = h.latest('joint_states')
+        np.testing.assert_allclose(positions(js), START, atol=1e-9)   # reset policy: back to the start
+    with SimHarness({'publish_rate_hz': 100.0, 'divergence_speed_limit': 0.05,
+                     'divergence_policy': 'pause'}) as h:
+        h.command(cylinder_forces_n=np.array(cyl) + [200e3, 0, 0], slew_torque_nm=0.0)
+        h.node.step(300)
+        assert h.node.diverged and h.node.paused
+        assert h.reset().success and not h.node.diverged
+
+
+def test_parameters_are_applied_or_refused_with_a_reason():
+    with SimHarness() as h:
+        ok = h.set_parameters(real_time_factor=2.0, publish_rate_hz=50.0, command_timeout_s=1.0)
+        assert all(r.successful for r in ok)
+        assert h.node.steps_per_publish == 20
+        bad = h.set_parameters(publish_rate_hz=300.0)            # 1000 / 300 is not a whole number
+        assert not bad[0].successful and 'whole number' in bad[0].reason
+        bad = h.set_parameters(physics_rate_hz=500.0)            # fixed at start-up
+        assert not bad[0].successful and bad[0].reason
+        bad = h.set_parameters(real_time_factor=-1.0)            # out of the declared range
+        assert not bad[0].successful
+        bad = h.set_parameters(command_timeout_policy='last')
+        assert not bad[0].successful and 'hold' in bad[0].reason
+        bad = h.set_parameters(initial_joint_positions=[0.0, 0.1])
+        assert not bad[0].successful and '4 finite values' in bad[0].reason
+        assert h.node.get_parameter('publish_rate_hz').value == 50.0
+
+
+def test_initial_joint_positions_apply_at_the_next_reset():
+    with SimHarness({'publish_rate_hz': 100.0}) as h:
+        pose = [0.1, 0.2, 0.9, -0.3]     # the bucket in the air, clear of the soil
+        assert h.set_parameters(initial_joint_positions=pose)[0].successful
+        assert h.reset().success
+        js = h.step(10)
+        np.testing.assert_allclose(positions(js), pose, atol=1e-6)
+
+
+def test_robot_description_is_latched():
+    with SimHarness() as h:
+        msg = h.wait_for_message('robot_description')
+        assert '<robot' in msg.data
+
+
+def test_the_shipped_parameter_file_loads_and_holds_the_defaults():
+    from pathlib import Path
+
+    from excavator_dynamics.node import PARAMETERS
+    path = Path(__file__).resolve().parents[1] / 'config' / 'excavator_sim.yaml'
+    with SimHarness({'publish_rate_hz': 50.0}, cli_args=['--ros-args', '--params-file', str(path)]) as h:
+        for spec in PARAMETERS:
+            value = h.node.get_parameter(spec.name).value
+            expected = 50.0 if spec.name == 'publish_rate_hz' else (True if spec.name == 'start_paused'
+                                                                      else spec.default)
+            np.testing.assert_equal(list(value) if isinstance(expected, list) else value, expected, spec.name)
+
+
+class ListRecorder:
+    def __init__(self):
+        self.snapshots = []
+        self.applied = []
+        self.commands = []
+
+    def write(self, time_ns, snapshot):
+        self.snapshots.append((time_ns, snapshot))
+
+    def record_applied_command(self, step, slew_torque_nm, cylinder_forces_n, *, time_ns):
+        self.applied.append((step, slew_torque_nm, list(cylinder_forces_n), time_ns))
+
+    def record_command(self, topic, msgtype, data, *, receive_time_ns, effective_step,
+                       receive_wall_time_ns=None, accepted=None, note=''):
+        self.commands.append((topic, msgtype, bytes(data), receive_time_ns, effective_step, accepted, note))
+
+
+def test_recorder_hook_gets_every_publication_and_every_applied_command(model):
+    recorder = ListRecorder()
+    with SimHarness({'publish_rate_hz': 100.0}, recorder=recorder) as h:
+        h.step(20)
+        h.command(cylinder_forces_n=[150e3, -30e3, 5e3], slew_torque_nm=0.0)
+        h.publish('cylinder_forces', Float64MultiArray(data=[1.0]))
+        h.wait_for(lambda: h.node.rejected_command_count == 1, what='the rejection')
+        h.step(10)
+        stamps = [stamp_ns(m) for m in h.messages('joint_states')]
+    recorded = [t for t, _ in recorder.snapshots]
+    assert set(stamps) <= set(recorded) and recorded[-1] == 30_000_000
+    assert recorder.snapshots[-1][1].step == 30
+    # The hold fallback commanded every step, then the received command once, at step 20.
+    assert [a[0] for a in recorder.applied[-2:]] == [19, 20]
+    assert recorder.applied[-1][2] == [150e3, -30e3, 5e3]
+    # Every command message, as received: when it took effect, or why not.
+    from rclpy.serialization import deserialize_message
+    by_topic = {(c[0], c[4]) for c in recorder.commands}
+    assert ('cylinder_forces', 20) in by_topic and ('slew_torque', 20) in by_topic
+    rejected = [c for c in recorder.commands if c[4] is None]
+    assert len(rejected) == 1 and 'expected 3' in rejected[0][6] and rejected[0][5] is False
+    accepted = next(c for c in recorder.commands if c[0] == 'cylinder_forces' and c[4] == 20)
+    assert list(deserialize_message(accepted[2], Float64MultiArray).data) == [150e3, -30e3, 5e3]
+    assert accepted[3] == 20_000_000
+
+
+def test_deformable_foundation_publishes_the_base_pose():
+    with SimHarness({'foundation': 'deformable', 'publish_rate_hz': 100.0}) as h:
+        h.step(50)
+        odom = h.wait_for_message('base_odom')
+        assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+        assert odom.pose.pose.position.z < 0.0                # the chassis settled into the soil
+        js = h.latest('joint_states')
+        np.testing.assert_allclose(positions(js), START, atol=1e-3)
+
+
+def test_demo_tracks_the_digging_cycle():
+    from excavator_dynamics.demo import run_demo
+    from excavator_dynamics.testing import next_domain_id
+    summary = run_demo(domain_id=next_domain_id(), print_summary=False)
+    assert summary.samples > 100 and summary.duration_s >= 2.99
+    assert np.all(summary.max_error_rad < 0.05)        # typically < 2e-3 rad; loose for a loaded machine
+    assert summary.real_time_factor > 0
+
+
+def test_soil_model_gives_a_tip_wrench_and_a_terrain_cloud():
+    with SimHarness({'soil_resistance': 'paper', 'publish_rate_hz': 100.0, 'terrain_stride': 20}) as h:
+        cloud = h.wait_for_message('terrain')                  # transient local: the start-up cloud
+        points = mc.terrain_points_from_msg(cloud)
+        assert cloud.header.frame_id == 'odom' and points.shape == (cloud.width, 3) and cloud.width > 100
+        js = h.step(1000)                                      # 1 s into the paper's F_w(t)
+        wrench = h.wait_for_message('bucket_tip_wrench', lambda m: stamp_ns(m) == stamp_ns(js))
+        force, torque = mc.wrench_to_arrays(wrench)
+        assert wrench.header.frame_id == 'bucket_tip'
+        assert 10e3 < np.linalg.norm(force) < 30e3             # Fig. 7: about 20 kN at t = 1 s
+        assert np.all(torque == 0.0)
+        h.wait_for_message('terrain', lambda m: stamp_ns(m) == 1_000_000_000)   # terrain_period_s = 1
+
+
+def test_demo_lockstep_is_exact_and_load_independent():
+    from excavator_dynamics.demo import run_demo
+    from excavator_dynamics.testing import next_domain_id
+    first = run_demo(domain_id=next_domain_id(), real_time_factor=0.0, print_summary=False)
+    assert first.samples == 751 and np.all(first.max_error_rad < 5e-3)

@@ -1,0 +1,366 @@
+"""The MCAP recorder: what it writes reads back equal with rosbags (Kilted, Jazzy, Humble) and mcap_ros2;
+QoS and rosbag2 metadata for Humble and Jazzy; /tf agrees with the URDF; SIGKILL and SIGTERM."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from excavator_dynamics import bag
+from excavator_dynamics import topics as tp
+from excavator_dynamics.model import load_model
+from excavator_dynamics.recorder import (
+    Recorder,
+    RecorderError,
+    typestore,
+    urdf_link_parents,
+)
+from excavator_dynamics.simulator import Simulator, Snapshot
+
+REPO = Path(__file__).resolve().parents[1]
+N = 60
+
+
+@pytest.fixture(scope='module')
+def model():
+    return load_model()
+
+
+def make_snapshots(model, n: int = N, seed: int = 1) -> list[Snapshot]:
+    """Snapshots of a Simulator under varying commands, with random soil-like fields filled in."""
+    rng = np.random.default_rng(seed)
+    sim = Simulator(model, rate_hz=1000.0)
+    out = []
+    hold_slew, hold_cyl = sim.holding_command()
+    for i in range(n):
+        sim.command(slew_torque_nm=hold_slew + rng.normal(0, 2e3), cylinder_forces_n=hold_cyl * rng.uniform(0.9, 1.1, 3))
+        sim.step(4)
+        s = sim.snapshot()
+        # vary the fields a rigid free-air run leaves constant, so the round trip checks them too
+        s = Snapshot(**{**s.__dict__, 'base_position_m': rng.normal(size=3), 'base_linear_velocity_m_s': rng.normal(size=3),
+                        'base_angular_velocity_rad_s': rng.normal(size=3), 'tip_force_bucket_n': rng.normal(0, 1e4, 3),
+                        'cutting_depth_m': float(rng.uniform(0, 0.3)), 'payload_mass_kg': float(rng.uniform(0, 900))})
+        out.append(s)
+    return out
+
+
+def expected_fields(s: Snapshot) -> dict[str, list[float]]:
+    """What each topic must carry for snapshot s, as flat lists."""
+    return {
+        '/joint_states': [*s.joint_positions_rad, *s.joint_velocities_rad_s, *s.joint_efforts],
+        '/excavator_sim/cylinder_states': [*s.cylinder_lengths_m, *s.cylinder_velocities_m_s, *s.cylinder_forces_n],
+        '/excavator_sim/base_odom': [*s.base_position_m, *s.base_orientation_xyzw, *s.base_linear_velocity_m_s,
+                                     *s.base_angular_velocity_rad_s],
+        '/excavator_sim/bucket_tip_wrench': [*s.tip_force_bucket_n, 0.0, 0.0, 0.0],
+        '/excavator_sim/bucket_tip_pose': [*s.tip_position_m, *s.tip_orientation_xyzw],
+        '/excavator_sim/payload_mass': [s.payload_mass_kg],
+        '/excavator_sim/cutting_depth': [s.cutting_depth_m],
+        '/clock': [float(round(s.time_s * 1e9))],
+    }
+
+
+def fields_of(topic: str, m) -> list[float]:
+    """The same flat list from a decoded message (rosbags or mcap_ros2: same attribute names)."""
+    if topic in ('/joint_states', '/excavator_sim/cylinder_states'):
+        return [*m.position, *m.velocity, *m.effort]
+    if topic == '/excavator_sim/base_odom':
+        p, o = m.pose.pose.position, m.pose.pose.orientation
+        v, w = m.twist.twist.linear, m.twist.twist.angular
+        return [p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z]
+    if topic == '/excavator_sim/bucket_tip_wrench':
+        f, t = m.wrench.force, m.wrench.torque
+        return [f.x, f.y, f.z, t.x, t.y, t.z]
+    if topic == '/excavator_sim/bucket_tip_pose':
+        p, o = m.pose.position, m.pose.orientation
+        return [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
+    if topic == '/clock':
+        return [float(m.clock.sec * 1_000_000_000 + m.clock.nanosec)]
+    return [m.data]
+
+
+@pytest.fixture(scope='module')
+def recording(tmp_path_factory, model):
+    """A file with N snapshots, commands as received, applied commands and a terrain cloud."""
+    path = tmp_path_factory.mktemp('rec') / 'run.mcap'
+    snaps = make_snapshots(model)
+    ts = typestore()
+    f64ma = ts.types['std_msgs/msg/Float64MultiArray']
+    f64 = ts.types['std_msgs/msg/Float64']
+    commands = []
+    with Recorder(path, model=model, info={'scenario': json.dumps('unit')}) as rec:
+        for i, s in enumerate(snaps):
+            rec.write(round(s.time_s * 1e9), s)
+            cyl = np.array([1e5 + i, -2e4 - i, 3e3 * i])
+            data = bytes(ts.serialize_cdr(f64ma(layout=ts.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+                                                data=cyl), 'std_msgs/msg/Float64MultiArray'))
+            rec.record_command('cylinder_forces', 'std_msgs/msg/Float64MultiArray', data,
+                               receive_time_ns=round(s.time_s * 1e9) + 1, effective_step=s.step if i % 5 else None,
+                               receive_wall_time_ns=1000 + i)
+            rec.record_command('~/slew_torque', 'std_msgs/msg/Float64',
+                               bytes(ts.serialize_cdr(f64(data=float(i)), 'std_msgs/msg/Float64')),
+                               receive_time_ns=round(s.time_s * 1e9) + 2, effective_step=s.step)
+            rec.record_applied_command(s.step, float(i), cyl, time_ns=round(s.time_s * 1e9) + 3)
+            commands.append(cyl)
+        rec.record_terrain(round(snaps[-1].time_s * 1e9), np.arange(30.0).reshape(10, 3))
+    return path, snaps, commands
+
+
+STORES = [Stores.ROS2_KILTED, Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE]
+
+
+@pytest.mark.parametrize('store', STORES, ids=lambda s: s.name)
+def test_rosbags_reads_back_every_topic(recording, store):
+    path, snaps, commands = recording
+    got: dict[str, list] = {}
+    with AnyReader([path], default_typestore=get_typestore(store)) as reader:
+        for conn, t_ns, raw in reader.messages():
+            got.setdefault(conn.topic, []).append((t_ns, reader.deserialize(raw, conn.msgtype)))
+    for i, s in enumerate(snaps):
+        for topic, values in expected_fields(s).items():
+            t_ns, msg = got[topic][i]
+            assert t_ns == round(s.time_s * 1e9)
+            np.testing.assert_array_equal(fields_of(topic, msg), values, err_msg=topic)
+            if hasattr(msg, 'header'):
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t_ns
+    assert got['/joint_states'][0][1].name == ['slew', 'boom', 'arm', 'bucket']
+    assert got['/excavator_sim/cylinder_states'][0][1].name == ['boom', 'arm', 'bucket']
+    odom = got['/excavator_sim/base_odom'][0][1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    assert got['/excavator_sim/bucket_tip_wrench'][0][1].header.frame_id == 'bucket_tip'
+    assert len(got['/tf']) == N and len(got['/robot_description']) == 1
+    assert got['/robot_description'][0][1].data.startswith('<?xml')
+    cyl = [m.data for _, m in got['/excavator_sim/cylinder_forces']]
+    np.testing.assert_array_equal(cyl, commands)
+    assert [m.data for _, m in got['/excavator_sim/slew_torque']] == [float(i) for i in range(N)]
+    cloud = got['/excavator_sim/terrain'][0][1]
+    assert (cloud.width, cloud.point_step) == (10, 12)
+    np.testing.assert_array_equal(np.frombuffer(cloud.data.tobytes(), np.float32).reshape(10, 3),
+                                  np.arange(30.0).reshape(10, 3))
+
+
+def test_mcap_ros2_decoder_reads_back_every_topic(recording):
+    path, snaps, _ = recording
+    got: dict[str, list] = {}
+    with path.open('rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count > 0
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            assert schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
+            got.setdefault(channel.topic, []).append(decoded)
+        assert reader.get_header().profile == 'ros2'
+    for i, s in enumerate(snaps):
+        for topic, values in expected_fields(s).items():
+            np.testing.assert_array_equal(fields_of(topic, got[topic][i]), values, err_msg=topic)
+    tf = got['/tf'][0]
+    assert [t.child_frame_id for t in tf.transforms] == ['base_link', 'platform', 'boom', 'arm', 'bucket',
+                                                          'bucket_tip']
+
+
+def test_channel_qos_and_rosbag2_metadata(recording):
+    """offered_qos_profiles as rosbag2 v8 (integer enums: Humble and Jazzy), and a rosbag2 record saying so."""
+    path, _, _ = recording
+    with path.open('rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    for topic in tp.TOPICS:
+        name = tp.resolve(topic.name)
+        qos = yaml.safe_load(by_topic[name].metadata['offered_qos_profiles'])
+        assert len(qos) == 1
+        q = qos[0]
+        assert q['history'] == 1 and q['depth'] == topic.depth                     # KEEP_LAST
+        assert q['reliability'] == (1 if topic.reliability is tp.Reliability.RELIABLE else 2)
+        assert q['durability'] == (1 if topic.durability is tp.Durability.TRANSIENT_LOCAL else 2)
+        assert q['deadline'] == {'sec': 0, 'nsec': 0} and q['liveliness'] == 1
+        assert summary.schemas[by_topic[name].schema_id].name == topic.msgtype
+    rosbag2 = yaml.safe_load(meta['rosbag2']['serialized_metadata'])
+    assert rosbag2['version'] == 8 and rosbag2['storage_identifier'] == 'mcap'
+    for key in ('duration', 'starting_time', 'message_count', 'topics_with_message_count', 'compression_format',
+                'compression_mode', 'relative_file_paths', 'files', 'custom_data', 'ros_distro'):
+        assert key in rosbag2                      # every field rosbag2's v8 YAML decoder reads
+    assert json.loads(meta['excavator_dynamics']['scenario']) == 'unit'
+    # schema text is the .msg text with its dependencies, as rosbag2 writes it
+    js = next(s for s in summary.schemas.values() if s.name == 'sensor_msgs/msg/JointState')
+    assert b'MSG: std_msgs/Header' in js.data and b'=' * 80 in js.data
+
+
+def test_command_events_sidecar(recording):
+    path, snaps, _ = recording
+    rec = bag.load(path)
+    cyl = rec.commands['cylinder_forces']
+    assert len(cyl.time_s) == N
+    expected_steps = [s.step if i % 5 else -1 for i, s in enumerate(snaps)]
+    np.testing.assert_array_equal(cyl.effective_step, expected_steps)
+    np.testing.assert_array_equal(cyl.accepted, [i % 5 != 0 for i in range(N)])
+    np.testing.assert_array_equal(cyl.receive_wall_time_ns, 1000 + np.arange(N))
+    np.testing.assert_array_equal(cyl.time_ns, [round(s.time_s * 1e9) + 1 for s in snaps])
+    np.testing.assert_array_equal(rec.applied_step, [s.step for s in snaps])
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    x, y, z = axis
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def _quat_to_rot(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_tf_agrees_with_urdf_and_snapshot(recording, model):
+    """Each /tf transform is the URDF joint's origin then its rotation about its axis by the joint angle."""
+    import xml.etree.ElementTree as ET
+    path, snaps, _ = recording
+    urdf = model.to_urdf()
+    parents = urdf_link_parents(urdf)
+    joints = {j.find('child').get('link'): j for j in ET.fromstring(urdf).iter('joint')}
+    with AnyReader([path], default_typestore=typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == '/tf']
+        tfs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    for s, tfm in zip(snaps, tfs, strict=True):
+        angle = dict(zip(['platform', 'boom', 'arm', 'bucket'], s.joint_positions_rad, strict=True))
+        world = {'odom': (np.eye(3), np.zeros(3))}
+        for t in tfm.transforms:
+            child, parent = t.child_frame_id, t.header.frame_id
+            assert t.header.stamp.sec * 10**9 + t.header.stamp.nanosec == round(s.time_s * 1e9)
+            tr = t.transform.translation
+            p = np.array([tr.x, tr.y, tr.z])
+            r = _quat_to_rot([t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+                              t.transform.rotation.w])
+            if child != 'base_link':
+                assert parents[child] == parent
+                j = joints[child]
+                origin = np.array([float(v) for v in j.find('origin').get('xyz').split()])
+                np.testing.assert_allclose(p, origin, atol=1e-9, err_msg=child)
+                if child in angle:
+                    axis = np.array([float(v) for v in j.find('axis').get('xyz').split()])
+                    np.testing.assert_allclose(r, _rot(axis, angle[child]), atol=1e-9, err_msg=child)
+                else:
+                    np.testing.assert_allclose(r, np.eye(3), atol=1e-9)
+            pr, pp = world[parent]
+            world[child] = (pr @ r, pp + pr @ p)
+        # the chain ends where the model's kinematics put the tip (the test moved base_link by base_position_m)
+        np.testing.assert_array_equal(s.base_orientation_xyzw, [0, 0, 0, 1])
+        np.testing.assert_allclose(world['bucket_tip'][1], s.tip_position_m + s.base_position_m, atol=1e-9)
+
+
+def test_closed_recorder_refuses_and_close_is_idempotent(tmp_path, model):
+    rec = Recorder(tmp_path / 'x.mcap', model=model)
+    rec.close()
+    rec.close()
+    with pytest.raises(RecorderError, match='closed'):
+        rec.write(0, None)
+    with AnyReader([tmp_path / 'x.mcap']) as reader:      # finished: summary, robot_description
+        assert {c.topic: c.msgcount for c in reader.connections}['/robot_description'] == 1
+
+
+def test_writer_thread_error_reaches_the_producer(tmp_path, model):
+    rec = Recorder(tmp_path / 'bad.mcap', model=model)
+    rec.write(0, object())      # not a Snapshot: fails in the writer thread
+    deadline = time.monotonic() + 5
+    while rec._error is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    with pytest.raises(RecorderError, match='failed'):
+        rec.write(0, object())
+    with pytest.raises(RecorderError, match='failed'):
+        rec.close()
+
+
+# ------------------------------------------------------------------ signals
+WRITER = textwrap.dedent('''
+    import sys, time
+    import numpy as np
+    from excavator_dynamics.model import load_model
+    from excavator_dynamics.simulator import Simulator
+    from excavator_dynamics.recorder import Recorder, finish_on_signals
+    model = load_model()
+    sim = Simulator(model)
+    rec = Recorder(sys.argv[1], model=model, flush_period_s=0.25)
+    finish_on_signals(rec)
+    k = 0
+    t0 = time.monotonic()
+    while True:
+        sim.step(4)
+        k += 1
+        rec.write(k * 4_000_000, sim.snapshot())
+        print(k * 4_000_000, flush=True)
+        time.sleep(max(0.0, t0 + k * 0.004 - time.monotonic()))   # 250 Hz in real time
+''')
+
+
+def _start_writer(path: Path) -> subprocess.Popen:
+    env = {**os.environ, 'PYTHONPATH': str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', '')}
+    return subprocess.Popen([sys.executable, '-c', WRITER, str(path)], stdout=subprocess.PIPE, text=True, env=env,
+                            cwd=REPO)
+
+
+def _run_for(proc: subprocess.Popen, seconds: float) -> None:
+    """Let the writer run ``seconds`` after its first message."""
+    first = proc.stdout.readline()
+    assert first, 'writer did not start'
+    time.sleep(seconds)
+
+
+def _last_line(proc: subprocess.Popen) -> int:
+    out = proc.stdout.read().split()
+    return int(out[-1]) if out else 0
+
+
+def test_sigkill_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
+    path = tmp_path / 'killed.mcap'
+    proc = _start_writer(path)
+    _run_for(proc, 2.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    last_enqueued_ns = _last_line(proc)
+    assert last_enqueued_ns > 1.0e9
+    with pytest.raises(Exception), AnyReader([path]):   # noqa: B017 (no summary: rosbags needs one)
+        pass
+    rec = bag.load(path)                     # stream reader: up to the last complete chunk
+    assert not rec.finished
+    lost_s = last_enqueued_ns / 1e9 - rec.time_s[-1]
+    assert len(rec) > 100 and 0 <= lost_s < 1.0, lost_s
+    np.testing.assert_allclose(np.diff(rec.time_s), 0.004, atol=1e-9)   # nothing missing before that
+    fixed = tmp_path / 'fixed.mcap'
+    n = bag.recover(path, fixed)
+    assert n > 100
+    with AnyReader([fixed]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts['/joint_states'] == len(rec) and counts['/robot_description'] == 1
+
+
+def test_sigterm_leaves_a_finished_file(tmp_path):
+    path = tmp_path / 'term.mcap'
+    proc = _start_writer(path)
+    _run_for(proc, 1.0)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 128 + signal.SIGTERM
+    last_enqueued_ns = _last_line(proc)
+    with path.open('rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+    assert summary is not None and summary.statistics.message_count > 0
+    with AnyReader([path]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        end_ns = reader.end_time - 1
+    assert counts['/joint_states'] == counts['/tf'] > 50
+    # everything queued was written (the signal may land between the write and its print)
+    assert end_ns in (last_enqueued_ns, last_enqueued_ns + 4_000_000)
