@@ -108,18 +108,21 @@ def bryant_rate_matrix(phi, phid):
 
 
 @njit(cache=_CACHE)
-def add_point_mass(mass, com, inertia, point_mass, point):
-    """A body with a point mass added: the total mass, mass centre and centroidal inertia (parallel axes)."""
-    total = mass + point_mass
-    c = (mass * com + point_mass * point) / total
-    d1 = com - c
-    d2 = point - c
-    i = inertia.copy()
+def add_point_mass(mass, com, inertia, body, base_mass, base_com, base_inertia, point_mass, point):
+    """Body `body` of (mass, com, inertia) becomes its base values plus a point mass at `point`: the total
+    mass, mass centre and centroidal inertia (parallel axes), written in place."""
+    total = base_mass + point_mass
     for r in range(3):
-        for s in range(3):
-            i[r, s] -= mass * d1[r] * d1[s] + point_mass * d2[r] * d2[s]
-        i[r, r] += mass * (d1 @ d1) + point_mass * (d2 @ d2)
-    return total, c, i
+        com[body, r] = (base_mass * base_com[r] + point_mass * point[r]) / total
+    d1 = base_com - com[body]
+    d2 = point - com[body]
+    n1 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    n2 = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    for r in range(3):
+        for c in range(3):
+            inertia[body, r, c] = base_inertia[r, c] - base_mass * d1[r] * d1[c] - point_mass * d2[r] * d2[c]
+        inertia[body, r, r] += base_mass * n1 + point_mass * n2
+    mass[body] = total
 
 
 @njit(cache=_CACHE)

@@ -340,10 +340,11 @@ def main(*, rate_hz: float = 1000.0) -> None:
               f'RK4 step {r["step_us"]:6.2f} µs, real-time factor {r["real_time_factor"]:6.1f}x')
         if foundation == 'deformable':
             soil = bench_soil_coupling(load_model(foundation=foundation))
-            share = soil['soil_us'] / (4 * r['eval_call_us'])
-            print(f'  soil model (FEE, bucket 0.1 m deep, default terrain): simulator step '
-                  f'{soil["step_us"]:6.2f} -> {soil["step_with_soil_us"]:6.2f} µs, +{soil["soil_us"]:5.2f} µs a step '
-                  f'= {100 * share:4.1f} % of one evaluation (the force is held over the step\'s four)')
+            print(f'  soil model (FEE, digging 0.1 m deep, default terrain): simulator step '
+                  f'{soil["step_us"]:6.2f} -> {soil["step_with_soil_us"]:6.2f} µs: +{soil["soil_us"]:5.2f} µs a step, '
+                  f'{100 * soil["soil_us"] / soil["step_us"]:4.1f} % of the step; per evaluation (the force is held '
+                  f'over the step\'s four) {soil["soil_us"] / 4:4.2f} µs = '
+                  f'{100 * soil["soil_us"] / (4 * r["eval_us"]):4.1f} % of a compiled evaluation')
         if foundation == 'rigid' and pin_us is not None:
             print(f'  pinocchio aba on the exported URDF: {pin_us:5.2f} µs per call; '
                   f'our compiled evaluation / aba = {r["eval_us"] / pin_us:4.2f}, '

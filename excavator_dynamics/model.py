@@ -99,10 +99,10 @@ class ExcavatorModel:
             raise ValueError(f'set_payload: mass_kg must be finite and >= 0, got {mass_kg}')
         centre = np.zeros(3) if centre_m is None else np.asarray(centre_m, dtype=float)
         p = self.params
-        self._mass[4], self._com[4], self._inertia[4] = k.add_point_mass(
-            p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4], float(mass_kg), centre)
+        k.add_point_mass(self._mass, self._com, self._inertia, 4, p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4],
+                         float(mass_kg), centre)
         self.payload_mass_kg = float(mass_kg)
-        self.payload_centre_m = centre.copy()
+        self.payload_centre_m = centre
 
     # -- geometry --------------------------------------------------------------------------------------
     def _joints(self, q: np.ndarray) -> np.ndarray:

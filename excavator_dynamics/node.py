@@ -23,6 +23,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import sys
 import threading
 import time
 from fractions import Fraction
@@ -31,6 +32,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -546,6 +548,8 @@ class ExcavatorSimNode(Node):
 
     def stop_recording(self) -> None:
         """Finish the recording, if any (summary written, file closed)."""
+        if getattr(self, '_recorder', None) is None:     # none, or a node whose construction failed
+            return
         with self._lock:
             recorder = self._recorder
             self.set_recorder(None)
@@ -943,6 +947,9 @@ def main(args: list[str] | None = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, ParameterException) as exc:   # a bad model, soil or parameter file: it names the field
+        print(f'excavator_sim: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             node.destroy_node()

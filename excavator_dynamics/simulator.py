@@ -25,8 +25,11 @@ class SoilCoupling(Protocol):
     def resistance_force_n(self, time_s: float, tip_position_m: np.ndarray, tip_velocity_m_s: np.ndarray,
                            bucket_rotation: np.ndarray) -> np.ndarray: ...
 
-    def advance(self, dt_s: float, tip_position_m: np.ndarray, tip_velocity_m_s: np.ndarray,
-                bucket_rotation: np.ndarray) -> None: ...
+    def step_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float,
+                  actuators: np.ndarray, tip_force_n: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @property
+    def tip_force_world_n(self) -> np.ndarray: ...
 
     def reset(self) -> None: ...
 
@@ -82,6 +85,8 @@ class Simulator:
         self._actuators = np.zeros(4)
         self._tip_force = np.zeros(3)
         self.reset()
+        # compile (or load from numba's cache) the step kernel now rather than at the first real-time step
+        k.rk4_steps(self.q, self.qd, self.dt_s, 0, self._actuators, self._tip_force, *model._args)
 
     # -- state ----------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -148,12 +153,11 @@ class Simulator:
             return
         soil = self.soil
         for _ in range(n):
-            # the resistance at the step's start state, held over the step (its advance() computed it)
-            self.q, self.qd = k.rk4_steps(self.q, self.qd, self.dt_s, 1, self._actuators, self._tip_force,
-                                          *m._args)
+            # the resistance at the step's start state is held over the step; step_with() advances the
+            # soil at the step's end state and leaves the next step's resistance
+            self.q, self.qd = soil.step_with(m, self.q, self.qd, self.dt_s, self._actuators, self._tip_force,
+                                             (self.step_count + 1) * self.dt_s)
             self.step_count += 1
-            pos, vel, rot = m.bucket_tip(self.q, self.qd)
-            soil.advance(self.dt_s, pos, vel, rot, time_s=self.time_s)
             self._tip_force = soil.tip_force_world_n
             if soil.payload_mass_kg != m.payload_mass_kg:
                 m.set_payload(soil.payload_mass_kg, soil.payload_centre_m)

@@ -49,6 +49,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import minimize_scalar
 
+from . import _kernel
 from .config import ConfigError, config_dir, read_yaml
 from .paper import digging_force_n
 
@@ -382,6 +383,17 @@ def _advance_kernel(p, v, R, grid, prm, state, dt_s, time_s, out):
                 landed = _deposit_kernel(grid, prm, p[0], p[1], prm[_SPREAD], vol)
                 state[_S_DUMPED] += landed
                 state[_S_LOST] += vol - landed
+
+
+@njit(cache=True)
+def _coupled_step_kernel(q, qd, dt_s, actuators, tip_force, grid, prm, state, time_s, out, model_args):
+    """One physics step of machine and soil in one compiled call: the RK4 step with the resistance held,
+    then K's state at the step's end and :func:`_advance_kernel` (which leaves the next force in ``out``)."""
+    q, qd = _kernel.rk4_steps(q, qd, dt_s, 1, actuators, tip_force, *model_args)
+    p, v, r = _kernel.tip_state(q, qd, model_args[0], model_args[4], model_args[5], model_args[6],
+                                model_args[7])
+    _advance_kernel(p, v, r, grid, prm, state, dt_s, time_s, out)
+    return q, qd
 
 
 @njit(cache=True)
@@ -1018,6 +1030,13 @@ class SoilModel:
             math.nan if time_s is None else time_s,
             self._out,
         )
+
+    def step_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float,
+                  actuators: np.ndarray, tip_force_n: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """One physics step of `model` with the resistance `tip_force_n` held over it, then :meth:`advance`
+        at the step's end state, in one compiled call (the simulator's per-step path). Returns (q, qd)."""
+        return _coupled_step_kernel(q, qd, dt_s, actuators, tip_force_n, self.terrain.heights, self._prm,
+                                    self._state, time_s, self._out, model._args)
 
 
 # --------------------------------------------------------------------------------------------------

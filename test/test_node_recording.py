@@ -48,3 +48,13 @@ def test_sigterm_finishes_the_nodes_recording(tmp_path):
         summary = make_reader(fh).get_summary()
     assert summary is not None and summary.statistics.message_count > 100     # finished: it has a summary
     assert len(bag.load(path)) > 10
+
+
+def test_a_bad_model_file_stops_the_node_at_start_naming_the_field(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    from excavator_dynamics.config import config_dir
+    bad.write_text((config_dir() / 'excavator.yaml').read_text().replace('mass_kg: 1566.0', 'mass_kg: -1566.0'))
+    proc = subprocess.run([sys.executable, '-m', 'excavator_dynamics', '--ros-args', '-p', f'model_file:={bad}'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert 'bodies.boom.mass_kg: must be > 0, got -1566.0' in proc.stderr
