@@ -316,17 +316,20 @@ def bench_node_recording(duration_s: float = 5.0, *, foundation: str = 'rigid', 
 
 
 def format_recording_bench(result: Mapping[str, float]) -> str:
-    """Two lines for ``excavator bench``."""
-    node = ''
+    """The recording figures present in `result` (from :func:`bench_recording` and/or
+    :func:`bench_node_recording`), one line each."""
+    lines = []
     if 'node_overhead_fraction' in result:
-        node = (f'recording on the node (1 kHz physics, 250 Hz publication, real time): CPU '
-                f'{result["node_cpu_share_without"]:.3f} -> {result["node_cpu_share_with"]:.3f} cores, '
-                f'+{100 * result["node_overhead_fraction"]:.1f} % (budget 15 %)\n')
-    return node + (f'recording (1 kHz physics, 250 Hz publication): CPU +{100 * result["overhead_fraction"]:.1f} % '
-            f'of the ROS-free loop ({result["recorder_cpu_us_per_publication"]:.0f} us per publication, '
-            f'writer thread {result["writer_thread_us_per_publication"]:.0f} us; budget 15 % of the node)\n'
-            f'bag.load of a {result["load_duration_s"]:.0f} s recording ({result["load_messages"]:.0f} '
-            f'messages): {result["load_s"]:.2f} s (budget 2 s)')
+        lines.append(f'recording on the node (1 kHz physics, 250 Hz publication, real time): CPU '
+                     f'{result["node_cpu_share_without"]:.3f} -> {result["node_cpu_share_with"]:.3f} cores, '
+                     f'+{100 * result["node_overhead_fraction"]:.1f} % (budget 15 %)')
+    if 'overhead_fraction' in result:
+        lines.append(f'recording (1 kHz physics, 250 Hz publication): CPU +{100 * result["overhead_fraction"]:.1f} % '
+                     f'of the ROS-free loop ({result["recorder_cpu_us_per_publication"]:.0f} us per publication, '
+                     f'writer thread {result["writer_thread_us_per_publication"]:.0f} us)')
+        lines.append(f'bag.load of a {result["load_duration_s"]:.0f} s recording ({result["load_messages"]:.0f} '
+                     f'messages): {result["load_s"]:.2f} s (budget 2 s)')
+    return '\n'.join(lines)
 
 
 def main(*, rate_hz: float = 1000.0) -> None:

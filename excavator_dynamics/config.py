@@ -27,13 +27,16 @@ class ConfigError(ValueError):
 
 
 def config_dir() -> Path:
-    """The installed config folder: the ament index, then <prefix>/share, then the source tree."""
+    """The installed config folder: the ament index, the install prefix this package lies in
+    (<prefix>/lib/pythonX.Y/site-packages: colcon and pip), the interpreter's prefix, the source tree."""
+    here = Path(__file__).resolve().parent
     candidates = []
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
             candidates.append(Path(prefix) / 'share' / PACKAGE / 'config')
+    candidates.append(here.parents[3] / 'share' / PACKAGE / 'config')
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
-    candidates.append(Path(__file__).resolve().parent.parent / 'config')
+    candidates.append(here.parent / 'config')
     for c in candidates:
         if (c / 'excavator.yaml').is_file():
             return c
