@@ -34,7 +34,8 @@ def config_dir() -> Path:
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
             candidates.append(Path(prefix) / 'share' / PACKAGE / 'config')
-    candidates.append(here.parents[3] / 'share' / PACKAGE / 'config')
+    if len(here.parents) > 3:
+        candidates.append(here.parents[3] / 'share' / PACKAGE / 'config')
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
     candidates.append(here.parent / 'config')
     for c in candidates:

@@ -865,7 +865,15 @@ class ExcavatorSimNode(Node):
                 'the machine cannot keep up', throttle_duration_sec=5.0)
 
     def _run(self) -> None:
-        """The physics thread: fixed steps of sim time, paced against the wall clock."""
+        """The physics thread; it ends quietly when the node's context shuts down (Ctrl-C, SIGTERM)."""
+        try:
+            self._pace()
+        except Exception:   # rclpy's RCLError once the context is gone: publishing is over, not an error
+            if self.context.ok():
+                raise
+
+    def _pace(self) -> None:
+        """Fixed steps of sim time, paced against the wall clock."""
         max_behind_s = 0.2   # further behind than this, stop catching up: re-anchor, report the factor
         self._anchor()
         lateness, size = self._lateness_s, self._lateness_s.size

@@ -85,8 +85,8 @@ class Simulator:
         self._actuators = np.zeros(4)
         self._tip_force = np.zeros(3)
         self.reset()
-        # compile (or load from numba's cache) the step kernel now rather than at the first real-time step
-        k.rk4_steps(self.q, self.qd, self.dt_s, 0, self._actuators, self._tip_force, *model._args)
+        self.step()     # compile (or load from numba's cache) the step's kernels now, not in the first
+        self.reset()    # real-time step; reset restores everything the step changed, soil included
 
     # -- state ----------------------------------------------------------------------------------------
     def reset(self) -> None:
