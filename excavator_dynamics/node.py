@@ -958,6 +958,9 @@ def main(args: list[str] | None = None) -> None:
     except (ValueError, ParameterException) as exc:   # a bad model, soil or parameter file: it names the field
         print(f'excavator_sim: {exc}', file=sys.stderr)
         raise SystemExit(2) from None
+    except Exception:   # rclpy's RCLError when a signal shut the context down during start-up
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
