@@ -334,3 +334,11 @@ def test_demo_lockstep_is_exact_and_load_independent():
     from excavator_dynamics.testing import next_domain_id
     first = run_demo(domain_id=next_domain_id(), real_time_factor=0.0, print_summary=False)
     assert first.samples == 751 and np.all(first.max_error_rad < 5e-3)
+
+
+def test_the_readme_example_runs():
+    """The README's launch-free test, as written there."""
+    with SimHarness({'publish_rate_hz': 100.0}) as h:
+        h.command(cylinder_forces_n=[200e3, -18e3, -500.0], slew_torque_nm=0.0)
+        js = h.step(500)
+        assert js.position[1] > 0.3
