@@ -617,7 +617,7 @@ class Recorder:
         flush_period_s: the longest wall time a written message waits in an open chunk (bounds the loss
             on SIGKILL).
         chunk_size_bytes: a chunk is also closed when it grows beyond this.
-        compression: ``'zstd'``, ``'lz4'`` or ``'none'``.
+        compression: ``'lz4'`` (default: the cheapest in CPU here), ``'zstd'`` (about 10 % smaller) or ``'none'``.
         tf: write ``/tf`` for each snapshot (needs a robot description: its joints give the tree).
     """
 
@@ -625,7 +625,7 @@ class Recorder:
                  robot_description: str | None = None, info: Mapping[str, str] | None = None,
                  node_name: str = topics_mod.NODE_NAME, namespace: str = '/',
                  flush_period_s: float = 0.5, chunk_size_bytes: int = 512 * 1024,
-                 compression: str = 'zstd', tf: bool = True) -> None:
+                 compression: str = 'lz4', tf: bool = True) -> None:
         if flush_period_s <= 0.0:
             raise RecorderError(f'flush_period_s must be > 0, got {flush_period_s}')
         comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
