@@ -15,6 +15,11 @@ from .model import ExcavatorModel
 from .urdf import R_REP_PAPER
 
 
+# The bucket's mass in the dynamics follows the soil in it in steps of this much (kg): a cut adds grams a
+# step, and re-forming the bucket's inertia every step would cost more than the soil model itself.
+PAYLOAD_RESOLUTION_KG = 0.1
+
+
 class SoilCoupling(Protocol):
     """What the simulator needs of a soil model (excavator_dynamics.soil provides one)."""
 
@@ -159,8 +164,9 @@ class Simulator:
                                              (self.step_count + 1) * self.dt_s)
             self.step_count += 1
             self._tip_force = soil.tip_force_world_n
-            if soil.payload_mass_kg != m.payload_mass_kg:
-                m.set_payload(soil.payload_mass_kg, soil.payload_centre_m)
+            payload = soil.payload_mass_kg
+            if abs(payload - m.payload_mass_kg) >= PAYLOAD_RESOLUTION_KG or (payload == 0.0 < m.payload_mass_kg):
+                m.set_payload(payload, soil.payload_centre_m)
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)))
