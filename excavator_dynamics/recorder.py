@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import atexit
 import copy
+import itertools
 import json
 import math
 import os
@@ -42,6 +43,9 @@ from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
+from mcap._chunk_builder import ChunkBuilder
+from mcap.opcode import Opcode
+from mcap.records import Message, MessageIndex
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -105,11 +109,6 @@ _NO_INT = np.zeros(0, dtype=np.int64)
 _NO_U4 = np.zeros(0, dtype=np.uint32)
 
 _TYPESTORE: Typestore | None = None
-
-
-# Work items for the writer thread.
-_SNAPSHOT, _RAW, _MSG, _APPLIED, _FLUSH, _INFO = range(6)
-_STOP = object()
 
 
 class RecorderError(RuntimeError):
@@ -600,6 +599,136 @@ def run_info(sim: Any = None, model: Any = None, **extra: Any) -> dict[str, str]
     return {k: json.dumps(v) for k, v in info.items()}
 
 
+# ---- a leaner chunk builder for the mcap Writer -----------------------------------------------------------
+class _LeanMessageIndex(MessageIndex):
+    """MessageIndex whose records are packed with one struct call (same bytes as mcap's)."""
+
+    def write(self, stream: Any) -> None:
+        recs = self.records
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(recs) * 16)
+        if recs:
+            stream.write(struct.pack(f'<{2 * len(recs)}Q', *itertools.chain.from_iterable(recs)))
+        stream.finish_record()
+
+
+class _LeanChunkBuilder(ChunkBuilder):
+    """mcap's ChunkBuilder with a message record written in one pack (the Writer's hot path).
+
+    Only used when :func:`_lean_chunks_ok` finds it produces byte-identical chunks and indexes.
+    """
+
+    _HEADER = struct.Struct('<BQHIQQ')
+
+    def add_message(self, message: Message) -> None:
+        t = message.log_time
+        if self.num_messages == 0 or t < self.message_start_time:
+            self.message_start_time = t
+        self.message_end_time = max(self.message_end_time, t)
+        index = self.message_indices.get(message.channel_id)
+        if index is None:
+            index = self.message_indices[message.channel_id] = _LeanMessageIndex(
+                channel_id=message.channel_id, records=[])
+        out = self.record_writer._buffer
+        index.records.append((t, out.tell()))
+        self.num_messages += 1
+        data = message.data
+        out.write(self._HEADER.pack(Opcode.MESSAGE, 22 + len(data), message.channel_id, message.sequence, t,
+                                    message.publish_time))
+        out.write(data)
+
+    def add_many(self, t: int, records: Sequence[tuple[int, int, bytes]]) -> None:
+        """Add messages ``(channel_id, sequence, data)`` all logged and published at ``t``."""
+        if self.num_messages == 0 or t < self.message_start_time:
+            self.message_start_time = t
+        self.message_end_time = max(self.message_end_time, t)
+        out = self.record_writer._buffer
+        offset = out.tell()
+        pack = self._HEADER.pack
+        parts = []
+        indices = self.message_indices
+        for cid, seq, data in records:
+            index = indices.get(cid)
+            if index is None:
+                index = indices[cid] = _LeanMessageIndex(channel_id=cid, records=[])
+            index.records.append((t, offset))
+            parts.append(pack(Opcode.MESSAGE, 22 + len(data), cid, seq, t, t))
+            parts.append(data)
+            offset += 31 + len(data)
+        self.num_messages += len(records)
+        out.write(b''.join(parts))
+
+
+def _add_many(writer: McapWriter, t: int, records: Sequence[tuple[int, int, bytes]]) -> None:
+    """What ``Writer.add_message`` does for each record, for a batch at one time (statistics, chunk)."""
+    stats = writer._Writer__statistics
+    if stats.message_count == 0 or t < stats.message_start_time:
+        stats.message_start_time = t
+    stats.message_end_time = max(t, stats.message_end_time)
+    counts = stats.channel_message_counts
+    for cid, _, _ in records:
+        counts[cid] += 1
+    stats.message_count += len(records)
+    writer._Writer__chunk_builder.add_many(t, records)
+    writer._Writer__maybe_finalize_chunk()
+
+
+_LEAN_OK: bool | None = None
+
+
+def _add_many_ok() -> bool:
+    """True if a file written with :func:`_add_many` is byte-identical to one written message by message."""
+    import io
+    files = []
+    for batched in (False, True):
+        buf = io.BytesIO()
+        w = McapWriter(buf, chunk_size=1 << 20, compression=CompressionType.NONE)
+        w._Writer__chunk_builder = _LeanChunkBuilder()
+        w.start(profile='ros2', library='check')
+        sid = w.register_schema('a/msg/B', 'ros2msg', b'float64 x')
+        cids = [w.register_channel(f'/t{i}', 'cdr', sid, {}) for i in range(3)]
+        for k, t in enumerate((50, 20, 20, 70)):
+            records = [(cid, k, bytes([k, i]) * (i + 1)) for i, cid in enumerate(cids)]
+            if batched:
+                _add_many(w, t, records)
+            else:
+                for cid, seq, data in records:
+                    w.add_message(cid, log_time=t, data=data, publish_time=t, sequence=seq)
+        w.finish()
+        files.append(buf.getvalue())
+    return files[0] == files[1]
+
+
+def _lean_chunks_ok() -> bool:
+    """True if the lean builder writes exactly what mcap's own ChunkBuilder writes (this mcap version)."""
+    global _LEAN_OK
+    if _LEAN_OK is None:
+        try:
+            from mcap.data_stream import RecordBuilder
+            ref, lean = ChunkBuilder(), _LeanChunkBuilder()
+            for i, data in enumerate((b'abc', b'', bytes(range(40)), b'x' * 9)):
+                for b in (ref, lean):
+                    b.add_message(Message(channel_id=1 + i % 2, log_time=100 - i, data=data,
+                                          publish_time=7 * i, sequence=i))
+            same = (ref.message_start_time, ref.message_end_time, ref.num_messages) == \
+                (lean.message_start_time, lean.message_end_time, lean.num_messages)
+            for cid in (1, 2):
+                a, b = RecordBuilder(), RecordBuilder()
+                ref.message_indices[cid].write(a)
+                lean.message_indices[cid].write(b)
+                same = same and a.end() == b.end()
+            _LEAN_OK = same and ref.end() == lean.end() and _add_many_ok()
+        except Exception:  # noqa: BLE001 (another mcap version: use its own builder)
+            _LEAN_OK = False
+    return _LEAN_OK
+
+
+# Work items for the writer thread.
+_SNAPSHOT, _RAW, _MSG, _APPLIED, _FLUSH, _INFO = range(6)
+_STOP = object()
+
+
 class Recorder:
     """Write a run to one MCAP file from a background thread.
 
@@ -619,13 +748,15 @@ class Recorder:
         chunk_size_bytes: a chunk is also closed when it grows beyond this.
         compression: ``'lz4'`` (default: the cheapest in CPU here), ``'zstd'`` (about 10 % smaller) or ``'none'``.
         tf: write ``/tf`` for each snapshot (needs a robot description: its joints give the tree).
+        lean_chunks: build chunks with a faster equivalent of mcap's ChunkBuilder (used only if it writes
+            identical bytes with the installed mcap).
     """
 
     def __init__(self, path: str | os.PathLike[str], *, model: Any = None,
                  robot_description: str | None = None, info: Mapping[str, str] | None = None,
                  node_name: str = topics_mod.NODE_NAME, namespace: str = '/',
                  flush_period_s: float = 0.5, chunk_size_bytes: int = 512 * 1024,
-                 compression: str = 'lz4', tf: bool = True) -> None:
+                 compression: str = 'lz4', tf: bool = True, lean_chunks: bool = True) -> None:
         if flush_period_s <= 0.0:
             raise RecorderError(f'flush_period_s must be > 0, got {flush_period_s}')
         comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
@@ -649,6 +780,10 @@ class Recorder:
         self._stream = open(self.path, 'wb')  # noqa: SIM115 (closed in close())
         self._writer = McapWriter(self._stream, chunk_size=int(chunk_size_bytes),
                                   compression=comp[compression])
+        self._lean = bool(lean_chunks and _lean_chunks_ok()
+                          and isinstance(getattr(self._writer, '_Writer__chunk_builder', None), ChunkBuilder))
+        if self._lean:
+            self._writer._Writer__chunk_builder = _LeanChunkBuilder()
         self._writer.start(profile='ros2', library='excavator_dynamics recorder')
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -879,8 +1014,16 @@ class Recorder:
                 t_ns = _ns(snap.time_s)
             self._write_batches()
             encoded = self._encoder.encode(snap, t_ns, self._msgtypes)
-            for key, data in encoded:
-                self._write_cdr(self._key_names[key][0], self._msgtypes[key], t_ns, data)
+            if self._lean and not self._description_pending:
+                records = []
+                for key, data in encoded:
+                    name = self._key_names[key][0]
+                    records.append((self._channels[name], self._counts[name], data))
+                    self._counts[name] += 1
+                _add_many(self._writer, t_ns, records)
+            else:
+                for key, data in encoded:
+                    self._write_cdr(self._key_names[key][0], self._msgtypes[key], t_ns, data)
             terrain = getattr(snap, 'terrain_points_m', None)
             if terrain is not None:
                 self._write_msg('terrain', t_ns, self._factory.terrain(t_ns, terrain))
@@ -1003,8 +1146,8 @@ def finish_on_signals(recorder: Recorder,
     """Make SIGTERM / SIGINT finish ``recorder`` and exit (for scripts with no rclpy signal handling).
 
     Call from the main thread. The handler only raises SystemExit: the recorder is closed (summary
-    written) by its exit handler, or by the script's ``finally`` blocks, never from inside the signal
-    handler, which may have interrupted the recorder itself (a queue put holding its lock).
+    written) at exit, or by the script's ``finally`` blocks, never from inside the signal handler, which
+    may have interrupted the recorder itself (a queue put holding its lock).
     """
     atexit.register(recorder.close)      # idempotent; runs once SystemExit has unwound the script
 
