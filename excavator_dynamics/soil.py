@@ -695,6 +695,14 @@ def _vector3(value: Any, name: str) -> np.ndarray:
     return arr
 
 
+def _unit_vector(value: Any, name: str) -> np.ndarray:
+    vector = _vector3(value, name)
+    norm = float(np.linalg.norm(vector))
+    if norm < 1e-9:
+        raise ConfigError(f'{name}: must not be zero, got {value!r}')
+    return vector / norm
+
+
 def soil_parameters_from_config(
     preset: Any, overrides: Any, *, where: str = 'soil'
 ) -> SoilParameters:
@@ -823,27 +831,13 @@ class SoilModel:
             # the packaged bucket (config/excavator.yaml): the bottom line at +θb from η4,
             # near-tangent to the lip's circle about O4; the lip leads when the bucket curls
             # (q4 decreasing)
-            bottom = np.array([0.0, -math.cos(tb), -math.sin(tb)])
+            self.bottom_direction = np.array([0.0, -math.cos(tb), -math.sin(tb)])
         else:
-            bottom = _vector3(b['bottom_direction'], f'{bw}.bottom_direction')
-            norm = float(np.linalg.norm(bottom))
-            if norm < 1e-9:
-                raise ConfigError(
-                    f'{bw}.bottom_direction: must not be zero, got {b["bottom_direction"]!r}'
-                )
-            bottom = bottom / norm
-        self.bottom_direction = bottom
+            self.bottom_direction = _unit_vector(b['bottom_direction'], f'{bw}.bottom_direction')
         if b['opening_normal'] is None:
-            opening = self.bottom_direction.copy()
+            self.opening_normal = self.bottom_direction.copy()
         else:
-            opening = _vector3(b['opening_normal'], f'{bw}.opening_normal')
-            norm = float(np.linalg.norm(opening))
-            if norm < 1e-9:
-                raise ConfigError(
-                    f'{bw}.opening_normal: must not be zero, got {b["opening_normal"]!r}'
-                )
-            opening = opening / norm
-        self.opening_normal = opening
+            self.opening_normal = _unit_vector(b['opening_normal'], f'{bw}.opening_normal')
 
         d = cfg['dump']
         dw = f'{where}.dump'

@@ -39,27 +39,28 @@ def joint_state_msg(snapshot: Snapshot, names: Sequence[str], *, time_ns: int | 
         frame_id: header frame id (empty for joint states, as joint_state_broadcaster does).
         msg: a JointState to fill in place; its names are set only if they differ.
     """
-    msg = JointState() if msg is None else msg
-    stamp_from_ns(_time_ns(snapshot, time_ns), msg=msg.header.stamp)
-    msg.header.frame_id = frame_id
-    if list(msg.name) != list(names):
-        msg.name = list(names)
-    msg.position = snapshot.joint_positions_rad.tolist()
-    msg.velocity = snapshot.joint_velocities_rad_s.tolist()
-    msg.effort = snapshot.joint_efforts.tolist()
-    return msg
+    return _fill_joint_state(msg, names, _time_ns(snapshot, time_ns), frame_id, snapshot.joint_positions_rad,
+                             snapshot.joint_velocities_rad_s, snapshot.joint_efforts)
 
 
 def cylinder_state_msg(snapshot: Snapshot, names: Sequence[str], *, time_ns: int | None = None,
                        msg: JointState | None = None) -> JointState:
     """Return the cylinders' JointState: position = length (m), velocity (m/s), effort = force (N, + extends)."""
+    return _fill_joint_state(msg, names, _time_ns(snapshot, time_ns), '', snapshot.cylinder_lengths_m,
+                             snapshot.cylinder_velocities_m_s, snapshot.cylinder_forces_n)
+
+
+def _fill_joint_state(msg: JointState | None, names: Sequence[str], time_ns: int, frame_id: str,
+                      position: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> JointState:
+    """A JointState (new, or `msg` filled in place; names set only if they differ) from three arrays."""
     msg = JointState() if msg is None else msg
-    stamp_from_ns(_time_ns(snapshot, time_ns), msg=msg.header.stamp)
+    stamp_from_ns(time_ns, msg=msg.header.stamp)
+    msg.header.frame_id = frame_id
     if list(msg.name) != list(names):
         msg.name = list(names)
-    msg.position = snapshot.cylinder_lengths_m.tolist()
-    msg.velocity = snapshot.cylinder_velocities_m_s.tolist()
-    msg.effort = snapshot.cylinder_forces_n.tolist()
+    msg.position = position.tolist()
+    msg.velocity = velocity.tolist()
+    msg.effort = effort.tolist()
     return msg
 
 
