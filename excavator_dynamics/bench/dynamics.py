@@ -142,47 +142,64 @@ def bench_soil_coupling(model: ExcavatorModel, *, steps: int = 2000) -> dict[str
             'soil_us': results['with'] - results['without']}
 
 
-def bench_hydraulics(model: ExcavatorModel, *, steps: int = 200, repeats: int = 40) -> dict[str, float]:
-    """µs per simulator step, force-driven (holding its pose) and hydraulic (neutral spools: the same state,
-    and every spool open: the machine moving), as one Python call a step (as a lock-step client steps) and
-    in batches of `steps` in one call (as the node's physics thread steps); short runs alternating between
-    them, best of `repeats` (the least disturbed by other processes on a shared machine)."""
+def bench_hydraulics(model: ExcavatorModel, *, steps: int = 200, repeats: int = 40,
+                     lead_in: int = 300) -> dict[str, float]:
+    """µs per simulator step, hydraulic against force-driven on the same motion: with neutral spools (the
+    machine holding on its closed valves) and with every spool open (moving).
+
+    For each case the hydraulic simulator first runs ``lead_in`` steps under its spools; both simulators
+    then start every run from that state, the force-driven one with the actuator forces the circuit gives
+    there, held. So both integrate the same motion of the chassis on its Winkler bed, whose cost depends on
+    it (a point at rest skips the grip's tanh). Timed as one Python call a step (as a lock-step client
+    steps) and in batches of ``steps`` in one call (as the node's physics thread steps); short runs
+    alternating between the four simulators, best of ``repeats`` (the least disturbed by other processes).
+    """
     from ..hydraulics import parse_hydraulics, stability_margin
     from ..sim.simulator import Simulator
 
-    runs = {'force': (Simulator(model), None),
-            'hydraulic': (Simulator(model, actuation='hydraulic'), np.zeros(4)),
-            'hydraulic_moving': (Simulator(model, actuation='hydraulic'), np.array([0.3, 0.2, -0.3, 0.5]))}
-    best = {(name, batch): np.inf for name in runs for batch in (1, steps)}
+    cases = {'neutral': np.zeros(4), 'moving': np.array([0.3, 0.2, -0.3, 0.5])}
+    runs = {}
+    for case, spools in cases.items():
+        hydraulic = Simulator(model, actuation='hydraulic')
+        hydraulic.valve_command(spools)
+        hydraulic.step(lead_in)
+        start = (hydraulic.q.copy(), hydraulic.qd.copy(), hydraulic.hydraulics.state.copy())
+        force = Simulator(model)
+        force.command(slew_torque_nm=hydraulic.slew_torque_nm, cylinder_forces_n=hydraulic.cylinder_forces_n)
+        runs[case, 'force'] = (force, start)
+        runs[case, 'hydraulic'] = (hydraulic, start)
+    best = {(key, batch): np.inf for key in runs for batch in (1, steps)}
     for _ in range(repeats):
         for batch in (1, steps):
-            for name, (sim, spools) in runs.items():
-                sim.reset()
-                if spools is not None:
-                    sim.valve_command(spools)
+            for key, (sim, (q, qd, circuit)) in runs.items():
+                sim.set_state(q, qd)
+                if sim.hydraulics is not None:
+                    sim.hydraulics.state[:] = circuit
                 t0 = time.perf_counter()
                 for _ in range(steps // batch):
                     sim.step(batch)
-                best[name, batch] = min(best[name, batch], (time.perf_counter() - t0) / steps * 1e6)
-    margin = stability_margin(model, parse_hydraulics(model.params), model.state_from_joints())
-    out = {**margin}
-    for name in runs:
-        out[f'{name}_step_us'], out[f'{name}_batch_us'] = best[name, 1], best[name, steps]
-    for name in ('hydraulic', 'hydraulic_moving'):
-        out[f'{name}_ratio'] = best[name, 1] / best['force', 1]
-        out[f'{name}_batch_ratio'] = best[name, steps] / best['force', steps]
+                best[key, batch] = min(best[key, batch], (time.perf_counter() - t0) / steps * 1e6)
+    out = dict(stability_margin(model, parse_hydraulics(model.params), model.state_from_joints()))
+    for case in cases:
+        for kind in ('force', 'hydraulic'):
+            out[f'{case}_{kind}_step_us'] = best[(case, kind), 1]
+            out[f'{case}_{kind}_batch_us'] = best[(case, kind), steps]
+        out[f'{case}_ratio'] = best[(case, 'hydraulic'), 1] / best[(case, 'force'), 1]
+        out[f'{case}_batch_ratio'] = best[(case, 'hydraulic'), steps] / best[(case, 'force'), steps]
     return out
 
 
 def format_hydraulics_bench(r: Mapping[str, float], foundation: str) -> str:
-    """Two lines for :func:`bench_hydraulics`."""
-    return (f'  hydraulic actuation ({foundation}), against the force-driven step {r["force_step_us"]:6.2f} µs '
-            f'(batches {r["force_batch_us"]:6.2f} µs): neutral spools {r["hydraulic_step_us"]:6.2f} µs '
-            f'x{r["hydraulic_ratio"]:4.2f} (batches {r["hydraulic_batch_us"]:6.2f} µs x{r["hydraulic_batch_ratio"]:4.2f}), '
-            f'moving {r["hydraulic_moving_step_us"]:6.2f} µs x{r["hydraulic_moving_ratio"]:4.2f} (batches '
-            f'{r["hydraulic_moving_batch_us"]:6.2f} µs x{r["hydraulic_moving_batch_ratio"]:4.2f}); target <= 1.3\n'
-            f'  stability margin at 1 kHz: oil spring {r["spring_margin"]:4.1f} (omega_max '
-            f'{r["omega_max_rad_s"]:5.1f} rad/s), friction {r["friction_margin"]:4.1f}')
+    """Three lines for :func:`bench_hydraulics`."""
+    lines = [f'  hydraulic actuation ({foundation}), against the force-driven step on the same motion '
+             '(target <= 1.3):']
+    for case, what in (('neutral', 'neutral spools'), ('moving', 'spools open  ')):
+        lines.append(f'    {what}: a call {r[f"{case}_force_step_us"]:6.2f} -> {r[f"{case}_hydraulic_step_us"]:6.2f} µs '
+                     f'x{r[f"{case}_ratio"]:4.2f}; batches {r[f"{case}_force_batch_us"]:6.2f} -> '
+                     f'{r[f"{case}_hydraulic_batch_us"]:6.2f} µs x{r[f"{case}_batch_ratio"]:4.2f}')
+    lines.append(f'    stability margin at 1 kHz: oil spring {r["spring_margin"]:4.1f} (omega_max '
+                 f'{r["omega_max_rad_s"]:5.1f} rad/s), friction {r["friction_margin"]:4.1f}')
+    return '\n'.join(lines)
 
 
 def dynamics_table(*, rate_hz: float = 1000.0, threads: int = 2) -> list[tuple[str, float, str, float | None,
