@@ -133,6 +133,40 @@ def _run(sims, steps=400):
     return out
 
 
+@pytest.mark.parametrize('batch', [4, 7])
+def test_soil_steps_in_one_compiled_call_equal_single_steps(model, batch):
+    """Digging (the payload re-forms the bucket's inertia inside a batch): batches of steps in one compiled
+    call give the single steps' states, resistance, payload, bucket inertia and terrain to the last bit."""
+    single, batched = _digging_simulator(model), _digging_simulator(model)
+    for _ in range(392 // batch):
+        for _ in range(batch):
+            single.step(1)
+        batched.step(batch)
+        assert np.array_equal(single.q, batched.q) and np.array_equal(single.qd, batched.qd)
+        assert np.array_equal(single._tip_force, batched._tip_force)
+        assert single.model.payload_mass_kg == batched.model.payload_mass_kg
+    assert single.model.payload_mass_kg > 1.0          # the bucket filled: its mass changed many times
+    assert np.array_equal(single.model.bound_parameters, batched.model.bound_parameters)
+    assert np.array_equal(single.soil.terrain.heights, batched.soil.terrain.heights)
+    assert single.soil.payload_mass_kg == batched.soil.payload_mass_kg
+    snap_a, snap_b = single.snapshot(), batched.snapshot()
+    for name in ('joint_positions_rad', 'tip_force_world_n', 'joint_efforts', 'tip_position_m'):
+        assert np.array_equal(getattr(snap_a, name), getattr(snap_b, name)), name
+
+
+def test_the_paper_force_keeps_its_clock_across_batches(model):
+    """The ``paper`` resistance is a function of sim time: a batch's steps each see their own time."""
+    sims = [Simulator(model, soil=load_soil(model, overrides={'resistance': 'paper'})) for _ in range(2)]
+    for _ in range(150):
+        sims[0].step(1)
+    for _ in range(50):
+        sims[1].step(3)
+    assert sims[0].step_count == sims[1].step_count == 150
+    assert np.any(sims[0]._tip_force)
+    assert np.array_equal(sims[0]._tip_force, sims[1]._tip_force)
+    assert np.array_equal(sims[0].q, sims[1].q) and np.array_equal(sims[0].qd, sims[1].qd)
+
+
 def test_two_simulators_on_one_model_do_not_disturb_each_other(model):
     """One digging (its payload changes the bucket's mass), one in free air: each steps as it does alone."""
     (dig_alone,) = _run([_digging_simulator(model)])

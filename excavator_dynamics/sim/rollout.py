@@ -26,12 +26,11 @@ from ..dynamics import kernel as k
 from ..dynamics.bound import unpack
 from ..dynamics.views import keep_alive
 from ..dynamics.model import ExcavatorModel
-from ..soil.coupling import _coupled_step_kernel
+from ..soil.coupling import _coupled_steps_kernel
 from ..soil.payload import _NSTATE, _S_PAYLOAD
 from ..soil.resistance import _force_kernel
 from .control import feedforward_pd_kernel, pd_gains
 from .reference import JointReference
-from .simulator import PAYLOAD_RESOLUTION_KG
 
 
 @dataclass(frozen=True)
@@ -105,15 +104,10 @@ def _rollout_kernel(first, last, q0, qd0, steps, dt_s, commands, law, ref_coeffi
             elif not law:
                 act[:] = commands[ci, t if commands.shape[1] > 1 else 0]
             if soil_on:
-                q, qd = _coupled_step_kernel(q, qd, dt_s, act, tip, grid, prm, state, (t + 1) * dt_s, out,
-                                             case_bound)
-                tip[:] = out[:3]
-                payload = state[_S_PAYLOAD] * density
-                if abs(payload - payload_model) >= PAYLOAD_RESOLUTION_KG or (payload == 0.0 and payload_model > 0.0):
-                    k.add_point_mass(mass, com, inertia, 4, base_mass, base_com, base_inertia, payload,
-                                     payload_centre)
-                    payload_model = payload
-                out_payload[i, t + 1] = payload
+                q, qd, payload_model = _coupled_steps_kernel(q, qd, dt_s, 1, t, act, tip, grid, prm, state, out,
+                                                             case_bound, density, payload_centre, base,
+                                                             payload_model)
+                out_payload[i, t + 1] = state[_S_PAYLOAD] * density
             else:
                 q, qd = k.rk4_steps(q, qd, dt_s, 1, act, tip, *case)
             out_q[i, t + 1] = q

@@ -17,11 +17,6 @@ from ..hydraulics import HydraulicCircuit, HydraulicParameters, parse_hydraulics
 from ..hydraulics import kernel as hk
 
 
-# The bucket's mass in the dynamics follows the soil in it in steps of this much (kg): a cut adds grams a
-# step, and re-forming the bucket's inertia every step would cost more than the soil model itself.
-PAYLOAD_RESOLUTION_KG = 0.1
-
-
 class SoilCoupling(Protocol):
     """What the simulator needs of a soil model (excavator_dynamics.soil provides one)."""
 
@@ -32,11 +27,8 @@ class SoilCoupling(Protocol):
     def resistance_force_n(self, time_s: float, tip_position_m: np.ndarray, tip_velocity_m_s: np.ndarray,
                            bucket_rotation: np.ndarray) -> np.ndarray: ...
 
-    def step_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float,
-                  actuators: np.ndarray, tip_force_n: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]: ...
-
-    @property
-    def tip_force_world_n(self) -> np.ndarray: ...
+    def steps_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
+                   first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
     def reset(self) -> None: ...
 
@@ -204,19 +196,18 @@ class Simulator:
             self.q, self.qd = m.rk4(self.q, self.qd, self.dt_s, n, self._actuators, self._tip_force)
             self.step_count += n
             return
-        soil = self.soil
+        # the resistance at a step's start state is held over the step; steps_with() advances the soil at
+        # the step's end state, leaves the next step's resistance in self._tip_force and the payload in m
+        if hyd is None:
+            self.q, self.qd = self.soil.steps_with(m, self.q, self.qd, self.dt_s, n, self.step_count,
+                                                   self._actuators, self._tip_force)
+            self.step_count += n
+            return
         for _ in range(n):
-            # the resistance at the step's start state is held over the step; step_with() advances the
-            # soil at the step's end state and leaves the next step's resistance
-            if hyd is not None:
-                hyd.update(self.q, self.qd, self.dt_s, self._actuators, m)
-            self.q, self.qd = soil.step_with(m, self.q, self.qd, self.dt_s, self._actuators, self._tip_force,
-                                             (self.step_count + 1) * self.dt_s)
+            hyd.update(self.q, self.qd, self.dt_s, self._actuators, m)
+            self.q, self.qd = self.soil.steps_with(m, self.q, self.qd, self.dt_s, 1, self.step_count,
+                                                   self._actuators, self._tip_force)
             self.step_count += 1
-            self._tip_force = soil.tip_force_world_n
-            payload = soil.payload_mass_kg
-            if abs(payload - m.payload_mass_kg) >= PAYLOAD_RESOLUTION_KG or (payload == 0.0 < m.payload_mass_kg):
-                m.set_payload(payload, soil.payload_centre_m)
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd)))

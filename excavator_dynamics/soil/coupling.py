@@ -1,7 +1,7 @@
 """The soil model a simulator couples to the machine: :class:`SoilModel` (terrain, resistance, payload on
 preallocated arrays), its compiled step together with the machine's, its benchmark and :func:`load_soil`.
 
-No ROS import. The per-step path (:meth:`SoilModel.step_with`, :meth:`SoilModel.advance`) runs in numba
+No ROS import. The per-step path (:meth:`SoilModel.steps_with`, :meth:`SoilModel.advance`) runs in numba
 kernels; the optimizer behind McKyes' factors runs only at construction.
 """
 
@@ -33,24 +33,45 @@ if TYPE_CHECKING:
     from ..dynamics.model import ExcavatorModel
 
 
+#: The bucket's mass in the dynamics follows the soil in it in steps of this much (kg): a cut adds grams a
+#: step, and re-forming the bucket's inertia every step would cost more than the soil model itself.
+PAYLOAD_RESOLUTION_KG = 0.1
+
+
 @njit(cache=True)
-def _coupled_step_kernel(q, qd, dt_s, actuators, tip_force, grid, prm, state, time_s, out, bound):
-    """One physics step of machine and soil in one compiled call: the RK4 step with the resistance held,
-    then K's state at the step's end and :func:`_advance_kernel` (which leaves the next force in ``out``).
-    The model comes as its bound parameter array (``model.bound_parameters``, dynamics/bound.py): one
-    argument to dispatch instead of 21."""
+def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, grid, prm, state, out, bound,
+                          density, centre, base, payload_kg):
+    """``steps`` physics steps of machine and soil in one compiled call, each: the RK4 step with the
+    resistance ``tip_force`` held, K's state at the step's end and :func:`_advance_kernel` (which leaves the
+    next step's force in ``out``, copied into ``tip_force``), then the bucket's payload in the dynamics
+    following the soil in it (in steps of PAYLOAD_RESOLUTION_KG, emptied exactly).
+
+    The model comes as its bound parameter array (``model.bound_parameters``, dynamics/bound.py), whose
+    bucket mass, centre and inertia the payload rewrites in place from ``base`` (the bucket's own mass,
+    centre and inertia; eq. (13)'s V4 plus a point mass at ``centre``, bucket frame); ``payload_kg`` is the
+    payload the model holds now. Step i (from 0) ends at sim time (first_step + i + 1) dt_s, the ``paper``
+    model's clock. Returns (q, qd, the payload the model holds after the steps, kg).
+    """
     args = _unpack(bound)
-    q, qd = _kernel.rk4_steps(q, qd, dt_s, 1, actuators, tip_force, *args)
-    p, v, r = _kernel.tip_state(q, qd, args[0], args[4], args[5], args[6], args[7])
-    _advance_kernel(p, v, r, grid, prm, state, dt_s, time_s, out)
-    return q, qd
+    base_mass, base_com, base_inertia = base
+    for i in range(steps):
+        q, qd = _kernel.rk4_steps(q, qd, dt_s, 1, actuators, tip_force, *args)
+        p, v, r = _kernel.tip_state(q, qd, args[0], args[4], args[5], args[6], args[7])
+        _advance_kernel(p, v, r, grid, prm, state, dt_s, (first_step + i + 1) * dt_s, out)
+        tip_force[0], tip_force[1], tip_force[2] = out[0], out[1], out[2]
+        payload = state[_S_PAYLOAD] * density
+        if abs(payload - payload_kg) >= PAYLOAD_RESOLUTION_KG or (payload == 0.0 and payload_kg > 0.0):
+            _kernel.add_point_mass(args[2], args[5], args[3], 4, base_mass, base_com, base_inertia, payload,
+                                   centre)
+            payload_kg = payload
+    return q, qd, payload_kg
 
 
 class SoilModel:
     """Terrain, digging resistance at K and the soil in the bucket, stepped with the dynamics.
 
-    Per physics step the simulator calls :meth:`step_with` (the machine's step and :meth:`advance` in one
-    compiled call) and passes :attr:`payload_mass_kg` / :attr:`payload_centre_m` to ``model.set_payload``.
+    The simulator calls :meth:`steps_with` for its steps (the machine's steps, :meth:`advance` and the
+    payload's ``model.set_payload`` in one compiled call).
     """
 
     def __init__(self, config: Mapping[str, Any] | None = None, *, where: str = 'soil') -> None:
@@ -131,6 +152,7 @@ class SoilModel:
         self._prm = prm
         self._state = np.zeros(_NSTATE)
         self._out = np.zeros(6)  # world force, then the same in the bucket frame
+        self._density = float(self.soil.density_kg_m3)
         self.reset()
 
     # ---- state -----------------------------------------------------------------------------------
@@ -266,12 +288,29 @@ class SoilModel:
             self._out,
         )
 
-    def step_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float,
-                  actuators: np.ndarray, tip_force_n: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """One physics step of `model` with the resistance `tip_force_n` held over it, then :meth:`advance`
-        at the step's end state, in one compiled call (the simulator's per-step path). Returns (q, qd)."""
-        return _coupled_step_kernel(q, qd, dt_s, actuators, tip_force_n, self.terrain.heights, self._prm,
-                                    self._state, time_s, self._out, model.bound_parameters)
+    def steps_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
+                   first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``steps`` physics steps of `model` coupled to the soil in one compiled call (the simulator's
+        path): each an RK4 step with the resistance `tip_force_n` held over it, then :meth:`advance` at the
+        step's end state, which leaves the next step's resistance in `tip_force_n` (updated in place); the
+        bucket's payload in `model` follows the soil in steps of PAYLOAD_RESOLUTION_KG
+        (``model.set_payload``). The same to the last bit as ``steps`` calls with ``steps=1``.
+
+        Args:
+            first_step: the steps done before these (step i ends at (first_step + i + 1) dt_s: the ``paper``
+                model's clock).
+
+        Returns:
+            (q, qd) after the steps.
+        """
+        p = model.params
+        q, qd, payload = _coupled_steps_kernel(
+            q, qd, dt_s, steps, first_step, actuators, tip_force_n, self.terrain.heights, self._prm, self._state,
+            self._out, model.bound_parameters, self._density, self.payload_centre_m,
+            (p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4]), model.payload_mass_kg)
+        if payload != model.payload_mass_kg:    # the kernel re-formed the inertia: the model's record of it
+            model.set_payload(payload, self.payload_centre_m)
+        return q, qd
 
 
 
