@@ -8,6 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from excavator_dynamics import load_model
+from excavator_dynamics.dynamics import kernel as k
 from excavator_dynamics.dynamics.integrators import integrate
 from excavator_dynamics.sim.simulator import Simulator
 from excavator_dynamics.soil import load_soil
@@ -81,6 +82,41 @@ def test_snapshot_is_in_rep103_frames(model):
     np.testing.assert_allclose(np.linalg.norm(snap.base_orientation_xyzw), 1.0)
 
 
+def test_snapshot_of_a_moving_digging_machine_agrees_with_the_models_calls(model):
+    """The snapshot's one compiled call against the model's public calls, field by field (REP 103)."""
+    sim = _digging_simulator(model)
+    sim.command(slew_torque_nm=3e3)
+    sim.step(300)
+    snap, q, qd = sim.snapshot(), sim.q, sim.qd
+    assert np.abs(qd).max() > 0.01 and np.abs(sim._tip_force).max() > 100.0      # moving, cutting
+    j, close = model.joint_index, lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+    m = sim.model                                                                # the payload is in it
+    tip, tip_v, rot = m.bucket_tip(q, qd)
+    s, sdot = m.cylinder_motion(q, qd)
+    chassis = m.body_poses(q)[0]
+    rep = lambda r: Rotation.from_matrix(R_REP_PAPER @ r @ R_REP_PAPER.T).as_quat()
+    assert np.array_equal(snap.joint_positions_rad, q[j]) and np.array_equal(snap.joint_velocities_rad_s, qd[j])
+    close(snap.joint_efforts, m.generalized_actuator_forces(q, sim.slew_torque_nm, sim.cylinder_forces_n)[j])
+    close(snap.cylinder_lengths_m, s)
+    close(snap.cylinder_velocities_m_s, sdot)
+    close(snap.cylinder_forces_n, sim.cylinder_forces_n)
+    close(snap.base_position_m, R_REP_PAPER @ chassis.origin_m)
+    for got, r in ((snap.base_orientation_xyzw, chassis.rotation), (snap.tip_orientation_xyzw, rot)):
+        want = rep(r)
+        close(got, want if want[3] >= 0 else -want)
+    close(snap.tip_position_m, R_REP_PAPER @ tip)
+    close(snap.tip_force_world_n, R_REP_PAPER @ sim._tip_force)
+    close(snap.tip_force_bucket_n, R_REP_PAPER @ (rot.T @ sim._tip_force))
+    if model.foundation == 'deformable':
+        omega0 = k.bryant_rate_matrix(q[3:6], qd[3:6])[0] @ qd[3:6]
+        close(snap.base_linear_velocity_m_s, R_REP_PAPER @ (chassis.rotation.T @ qd[0:3]))
+        close(snap.base_angular_velocity_rad_s, R_REP_PAPER @ omega0)
+        assert np.abs(snap.base_angular_velocity_rad_s).max() > 0.0
+    else:
+        assert not np.any(snap.base_linear_velocity_m_s) and not np.any(snap.base_angular_velocity_rad_s)
+    assert snap.payload_mass_kg == sim.soil.payload_mass_kg > 0.0
+
+
 def test_urdf_has_the_models_tree_masses_and_rep103_axes(model):
     root = ET.fromstring(model.to_urdf())
     links = {l.get('name'): l for l in root.findall('link')}
@@ -97,8 +133,6 @@ def test_urdf_has_the_models_tree_masses_and_rep103_axes(model):
 
 
 def test_quaternions_agree_with_scipy():
-    from excavator_dynamics.dynamics import kernel as k
-
     for _ in range(200):
         r = Rotation.random(random_state=np.random.default_rng(_))
         q = k.quaternion_xyzw(r.as_matrix())

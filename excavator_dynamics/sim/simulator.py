@@ -12,7 +12,9 @@ import numpy as np
 
 from ..conventions import ACTUATIONS, R_REP_PAPER
 from ..dynamics import kernel as k
+from ..dynamics.bound import unpack
 from ..dynamics.model import ExcavatorModel
+from ..dynamics.views import keep_alive, unowned, window
 from ..hydraulics import HydraulicCircuit, HydraulicParameters, parse_hydraulics, require_stable
 from ..hydraulics import kernel as hk
 
@@ -62,9 +64,84 @@ class Snapshot:
     spool_positions: np.ndarray = field(default_factory=lambda: np.zeros(4))            # slew, boom, arm, bucket
 
 
-def _quaternion_xyzw(rotation_paper: np.ndarray) -> np.ndarray:
-    """The REP 103 quaternion of a rotation given in the paper's frames."""
-    return k.quaternion_xyzw(R_REP_PAPER @ rotation_paper @ R_REP_PAPER.T)
+#: The Snapshot fields :func:`_outputs_kernel` computes, with their lengths, in the order of its output.
+OUTPUT_FIELDS: tuple[tuple[str, int], ...] = (
+    ('joint_positions_rad', 4), ('joint_velocities_rad_s', 4), ('joint_efforts', 4), ('cylinder_lengths_m', 3),
+    ('cylinder_velocities_m_s', 3), ('cylinder_forces_n', 3), ('base_position_m', 3),
+    ('base_orientation_xyzw', 4), ('base_linear_velocity_m_s', 3), ('base_angular_velocity_rad_s', 3),
+    ('tip_position_m', 3), ('tip_orientation_xyzw', 4), ('tip_force_world_n', 3), ('tip_force_bucket_n', 3))
+_OUTPUT_SLICES = tuple((name, slice(sum(n for _, n in OUTPUT_FIELDS[:i]), sum(n for _, n in OUTPUT_FIELDS[:i + 1])))
+                       for i, (name, _) in enumerate(OUTPUT_FIELDS))
+_OUTPUT_SIZE = sum(n for _, n in OUTPUT_FIELDS)
+
+
+@k.njit(cache=True, inline='always')
+def _rep(out, at, x0, x1, x2):
+    """R_REP_PAPER (x0, x1, x2) into out[at:at + 3]: REP 103 x = the paper's y, y = -x."""
+    out[at], out[at + 1], out[at + 2] = x1, -x0, x2
+
+
+@k.njit(cache=True, inline='always')
+def _rep_quaternion(out, at, rot, scratch):
+    """The REP 103 quaternion (x, y, z, w) of the paper-frame rotation rot, R_REP rot R_REP^T, into out."""
+    for i in range(3):
+        for c in range(3):
+            si = -1.0 if i == 1 else 1.0
+            sc = -1.0 if c == 1 else 1.0
+            scratch[i, c] = si * sc * rot[1 - i if i < 2 else 2, 1 - c if c < 2 else 2]
+    quat = k.quaternion_xyzw(scratch)
+    for i in range(4):
+        out[at + i] = quat[i]
+
+
+@k.njit(cache=True)
+def _outputs_kernel(bound, q, qd, actuators, tip_force, out):
+    """The numbers of a Snapshot that follow from the state, the command and the held resistance, in one
+    compiled call: into out in the order of OUTPUT_FIELDS, vectors in REP 103 frames. The joints' efforts
+    are eqs. (14) and (33) (the slew torque, F_i ds_i/dq_i+1); K and its velocity eq. (16); the chassis's
+    velocities on the deformable foundation from (35) (omega = E(phi) phid)."""
+    args = unpack(bound)
+    n = q.shape[0]
+    j0 = n - 4
+    kin_size = k.workspace_size(n)
+    ws = np.empty(72 + kin_size)      # K, A_-1,4, V_K, A^r_i, s, ds, the four-bar's scratch, the kinematics
+    kin = window(ws, 72, (kin_size,))
+    q, qd = unowned(q), unowned(qd)
+    tip, rot4 = window(ws, 0, (3,)), window(ws, 3, (3, 3))
+    k._tip_state_into(q, qd, args[0], args[4], args[5], args[6], args[7], kin, tip, window(ws, 12, (3,)), rot4)
+    rot, _, r_o, _, _, _, _, _, _ = k._kin_views(kin, n)     # the kinematics _tip_state_into left there
+    arot, s, ds = window(ws, 15, (5, 3, 3)), window(ws, 60, (3,)), window(ws, 63, (3,))
+    for i in range(2, 5):
+        k._rodrigues_into(args[6][i], q[j0 + i - 1], arot[i])
+    k._cylinders_into(args[8], args[9], args[10], args[4], args[6], arot, s, ds, window(ws, 66, (2, 3)))
+    for i in range(4):
+        out[i] = q[j0 + i]
+        out[4 + i] = qd[j0 + i]
+    out[8] = actuators[0]
+    for c in range(3):
+        out[9 + c] = actuators[1 + c] * ds[c]
+        out[12 + c] = s[c]
+        out[15 + c] = ds[c] * qd[j0 + 1 + c]
+        out[18 + c] = actuators[1 + c]
+    scratch = window(ws, 15, (3, 3))                          # A^r_i's place, free again
+    _rep(out, 21, r_o[0, 0], r_o[0, 1], r_o[0, 2])
+    _rep_quaternion(out, 24, rot[0], scratch)
+    if n == 10:
+        x0, x1, x2 = k._mtv(rot[0], qd[0], qd[1], qd[2])
+        _rep(out, 28, x0, x1, x2)
+        e_mat = window(ws, 24, (3, 3))
+        k._bryant_rate_into(q[3:6], qd[3:6], e_mat, window(ws, 33, (3,)))
+        x0, x1, x2 = k._mv(e_mat, qd[3], qd[4], qd[5])
+        _rep(out, 31, x0, x1, x2)
+    else:
+        for i in range(6):
+            out[28 + i] = 0.0
+    _rep(out, 34, tip[0], tip[1], tip[2])
+    _rep_quaternion(out, 37, rot4, scratch)
+    _rep(out, 41, tip_force[0], tip_force[1], tip_force[2])
+    x0, x1, x2 = k._mtv(rot4, tip_force[0], tip_force[1], tip_force[2])
+    _rep(out, 44, x0, x1, x2)
+    keep_alive(ws)
 
 
 class Simulator:
@@ -214,34 +291,12 @@ class Simulator:
 
     # -- outputs --------------------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
-        """A copy of the current outputs, in REP 103 frames."""
-        m = self.model
-        q, qd = self.q, self.qd
-        j = m.joint_index
-        s, sdot = m.cylinder_motion(q, qd)
-        joints_qd = qd[j]
-        poses = m.body_poses(q)
-        chassis = poses[0]
-        tip_pos, _, tip_rot = m.bucket_tip(q, qd)
-        if m.foundation == 'deformable':
-            rot0 = chassis.rotation
-            e_mat, _ = k.bryant_rate_matrix(q[3:6], qd[3:6])
-            lin = R_REP_PAPER @ (rot0.T @ qd[0:3])
-            ang = R_REP_PAPER @ (e_mat @ qd[3:6])
-        else:
-            lin = np.zeros(3)
-            ang = np.zeros(3)
-        efforts = m.generalized_actuator_forces(q, self._actuators[0], self._actuators[1:])[j]
-        force = self._tip_force
+        """A copy of the current outputs, in REP 103 frames (the state's in one compiled call)."""
+        values = np.empty(_OUTPUT_SIZE)
+        _outputs_kernel(self.model.bound_parameters, self.q, self.qd, self._actuators, self._tip_force, values)
         soil = self.soil
         return Snapshot(
-            time_s=self.time_s, step=self.step_count,
-            joint_positions_rad=q[j].copy(), joint_velocities_rad_s=joints_qd.copy(), joint_efforts=efforts,
-            cylinder_lengths_m=s, cylinder_velocities_m_s=sdot, cylinder_forces_n=self._actuators[1:].copy(),
-            base_position_m=R_REP_PAPER @ chassis.origin_m, base_orientation_xyzw=_quaternion_xyzw(chassis.rotation),
-            base_linear_velocity_m_s=lin, base_angular_velocity_rad_s=ang,
-            tip_position_m=R_REP_PAPER @ tip_pos, tip_orientation_xyzw=_quaternion_xyzw(tip_rot),
-            tip_force_world_n=R_REP_PAPER @ force, tip_force_bucket_n=R_REP_PAPER @ (tip_rot.T @ force),
+            time_s=self.time_s, step=self.step_count, **{name: values[at] for name, at in _OUTPUT_SLICES},
             cutting_depth_m=float(soil.cutting_depth_m) if soil is not None else 0.0,
             payload_mass_kg=float(soil.payload_mass_kg) if soil is not None else 0.0,
             **(self._hydraulic_outputs() if self.hydraulics is not None else {}),
