@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..dynamics.kernel import njit
 from .simulator import Simulator
 
 TIMEOUT_POLICIES = ('hold', 'zero')
@@ -64,6 +65,7 @@ class CommandPolicy:
         self._hold_slew0 = 0.0              # static forces at the latched pose
         self._hold_cyl0 = np.zeros(3)
         self._hold_inv_arm = np.zeros(3)    # 1 / (ds_i/dq_i+1) at the latched pose (1/m)
+        self._hold_command = np.zeros(4)    # the hold law's last slew torque and cylinder forces
 
     def attach(self, sim: Simulator) -> None:
         """Command another simulator (the node rebuilds it when the initial pose changes)."""
@@ -163,9 +165,10 @@ class CommandPolicy:
 
     def _apply_hold(self) -> None:
         sim = self.sim
-        j = sim.model.joint_index
-        tau = self._hold_kp * (self._hold_q - sim.q[j]) - self._hold_kd * sim.qd[j]
-        self._command(self._hold_slew0 + float(tau[0]), self._hold_cyl0 + tau[1:] * self._hold_inv_arm)
+        hold = self._hold_command
+        _hold_kernel(sim.q, sim.qd, self._hold_q, self._hold_kp, self._hold_kd, self._hold_slew0, self._hold_cyl0,
+                     self._hold_inv_arm, hold)
+        self._command(hold[0], hold[1:])
 
     def _command(self, slew_torque_nm: float, cylinder_forces_n: np.ndarray) -> None:
         self.sim.command(slew_torque_nm=slew_torque_nm, cylinder_forces_n=cylinder_forces_n)
@@ -179,10 +182,31 @@ class CommandPolicy:
             self.on_valves_applied(self.sim.step_count, spools)
 
 
+@njit(cache=True)
+def _hold_kernel(q, qd, hold_q, kp, kd, slew0, cyl0, inv_arm, out):
+    """The hold law (:meth:`CommandPolicy.engage_fallback`) in one compiled call: tau = kp (q* - q) - kd qd on
+    the joints (the last four coordinates), out = (slew0 + tau_1, cyl0_i + tau_i+1 / (ds_i/dq_i+1))."""
+    j0 = q.shape[0] - 4
+    out[0] = slew0 + (kp[0] * (hold_q[0] - q[j0]) - kd[0] * qd[j0])
+    for i in range(3):
+        tau = kp[i + 1] * (hold_q[i + 1] - q[j0 + i + 1]) - kd[i + 1] * qd[j0 + i + 1]
+        out[i + 1] = cyl0[i] + tau * inv_arm[i]
+
+
+@njit(cache=True)
+def _speed2(q, qd):
+    """|qd|^2, or NaN if q or qd is not finite."""
+    speed2 = 0.0
+    for i in range(qd.shape[0]):
+        if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
+            return math.nan
+        speed2 += qd[i] * qd[i]
+    return speed2
+
+
 def divergence(sim: Simulator, speed_limit: float) -> float | None:
     """|qd| if the state has diverged (|qd| > ``speed_limit`` or a non-finite q or qd), else None."""
-    qd, q = sim.qd, sim.q
-    speed2 = float(qd @ qd)     # NaN fails the comparison; a dot product is the cheapest reduction
-    if speed2 <= speed_limit * speed_limit and math.isfinite(float(q @ q)):
+    speed2 = _speed2(sim.q, sim.qd)     # NaN fails the comparison
+    if speed2 <= speed_limit * speed_limit:
         return None
     return math.sqrt(speed2) if math.isfinite(speed2) else speed2
