@@ -1,6 +1,7 @@
 """The fixed-step simulator: holding, determinism, commands, snapshot frames."""
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -10,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from excavator_dynamics import load_model
 from excavator_dynamics.dynamics import kernel as k
 from excavator_dynamics.dynamics.integrators import integrate
-from excavator_dynamics.sim.simulator import Simulator
+from excavator_dynamics.sim.simulator import OUTPUT_FIELDS, Simulator, Snapshot
 from excavator_dynamics.soil import load_soil
 from excavator_dynamics.dynamics.urdf import R_REP_PAPER
 
@@ -115,6 +116,9 @@ def test_snapshot_of_a_moving_digging_machine_agrees_with_the_models_calls(model
     else:
         assert not np.any(snap.base_linear_velocity_m_s) and not np.any(snap.base_angular_velocity_rad_s)
     assert snap.payload_mass_kg == sim.soil.payload_mass_kg > 0.0
+    assert snap.cutting_depth_m == sim.soil.cutting_depth_m and snap.time_s == sim.time_s
+    names = [f.name for f in dataclasses.fields(Snapshot)]       # snapshot() passes them in this order
+    assert names[2:2 + len(OUTPUT_FIELDS)] == [name for name, _ in OUTPUT_FIELDS]
 
 
 def test_urdf_has_the_models_tree_masses_and_rep103_axes(model):

@@ -64,15 +64,16 @@ class Snapshot:
     spool_positions: np.ndarray = field(default_factory=lambda: np.zeros(4))            # slew, boom, arm, bucket
 
 
-#: The Snapshot fields :func:`_outputs_kernel` computes, with their lengths, in the order of its output.
+#: The Snapshot fields :func:`_outputs_kernel` computes, with their lengths, in the order of its output (the
+#: order of Snapshot's fields from joint_positions_rad on).
 OUTPUT_FIELDS: tuple[tuple[str, int], ...] = (
     ('joint_positions_rad', 4), ('joint_velocities_rad_s', 4), ('joint_efforts', 4), ('cylinder_lengths_m', 3),
     ('cylinder_velocities_m_s', 3), ('cylinder_forces_n', 3), ('base_position_m', 3),
     ('base_orientation_xyzw', 4), ('base_linear_velocity_m_s', 3), ('base_angular_velocity_rad_s', 3),
     ('tip_position_m', 3), ('tip_orientation_xyzw', 4), ('tip_force_world_n', 3), ('tip_force_bucket_n', 3))
-_OUTPUT_SLICES = tuple((name, slice(sum(n for _, n in OUTPUT_FIELDS[:i]), sum(n for _, n in OUTPUT_FIELDS[:i + 1])))
-                       for i, (name, _) in enumerate(OUTPUT_FIELDS))
-_OUTPUT_SIZE = sum(n for _, n in OUTPUT_FIELDS)
+_OUTPUT_ENDS = np.cumsum([n for _, n in OUTPUT_FIELDS]).tolist()
+_OUTPUT_SLICES = tuple(slice(end - n, end) for (_, n), end in zip(OUTPUT_FIELDS, _OUTPUT_ENDS))
+_OUTPUT_SIZE = _OUTPUT_ENDS[-1]
 
 
 @k.njit(cache=True, inline='always')
@@ -295,12 +296,10 @@ class Simulator:
         values = np.empty(_OUTPUT_SIZE)
         _outputs_kernel(self.model.bound_parameters, self.q, self.qd, self._actuators, self._tip_force, values)
         soil = self.soil
-        return Snapshot(
-            time_s=self.time_s, step=self.step_count, **{name: values[at] for name, at in _OUTPUT_SLICES},
-            cutting_depth_m=float(soil.cutting_depth_m) if soil is not None else 0.0,
-            payload_mass_kg=float(soil.payload_mass_kg) if soil is not None else 0.0,
-            **(self._hydraulic_outputs() if self.hydraulics is not None else {}),
-        )
+        return Snapshot(self.step_count * self.dt_s, self.step_count, *[values[at] for at in _OUTPUT_SLICES],
+                        float(soil.cutting_depth_m) if soil is not None else 0.0,
+                        float(soil.payload_mass_kg) if soil is not None else 0.0,
+                        **(self._hydraulic_outputs() if self.hydraulics is not None else {}))
 
     def _hydraulic_outputs(self) -> dict[str, object]:
         h = self.hydraulics
