@@ -19,6 +19,7 @@ from numba import njit
 from ..config import ConfigError
 from ..dynamics import kernel as _kernel
 from ..dynamics.bound import unpack as _unpack
+from ..dynamics.views import keep_alive, unowned, window
 from .config import SoilSettings, soil_section
 from .payload import (_NSTATE, _S_DEPTH, _S_DISSIPATED, _S_DUMPED, _S_LOST, _S_PAYLOAD, _S_REMOVED,
                       _advance_kernel)
@@ -52,11 +53,20 @@ def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, 
     payload the model holds now. Step i (from 0) ends at sim time (first_step + i + 1) dt_s, the ``paper``
     model's clock. Returns (q, qd, the payload the model holds after the steps, kg).
     """
-    args = _unpack(bound)
+    args = _unpack(bound)             # the model's arrays as unowned views into `bound`
     base_mass, base_com, base_inertia = base
+    n = q.shape[0]
+    size = _kernel.workspace_size(n)
+    ws = np.empty(size + 2 * n + 15)  # the dynamics' scratch (shared by the RK4 step and K's state), q, qd, K
+    kin = window(ws, 0, (size,))
+    q_now, qd_now = window(ws, size, (n,)), window(ws, size + n, (n,))
+    p, v, r = window(ws, size + 2 * n, (3,)), window(ws, size + 2 * n + 3, (3,)), window(ws, size + 2 * n + 6, (3, 3))
+    actuators, tip_force = unowned(actuators), unowned(tip_force)
+    for i in range(n):
+        q_now[i], qd_now[i] = q[i], qd[i]
     for i in range(steps):
-        q, qd = _kernel.rk4_steps(q, qd, dt_s, 1, actuators, tip_force, *args)
-        p, v, r = _kernel.tip_state(q, qd, args[0], args[4], args[5], args[6], args[7])
+        _kernel._rk4_into(q_now, qd_now, dt_s, 1, actuators, tip_force, *args, kin, q_now, qd_now)
+        _kernel._tip_state_into(q_now, qd_now, args[0], args[4], args[5], args[6], args[7], kin, p, v, r)
         _advance_kernel(p, v, r, grid, prm, state, dt_s, (first_step + i + 1) * dt_s, out)
         tip_force[0], tip_force[1], tip_force[2] = out[0], out[1], out[2]
         payload = state[_S_PAYLOAD] * density
@@ -64,7 +74,9 @@ def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, 
             _kernel.add_point_mass(args[2], args[5], args[3], 4, base_mass, base_com, base_inertia, payload,
                                    centre)
             payload_kg = payload
-    return q, qd, payload_kg
+    q_out, qd_out = q_now.copy(), qd_now.copy()
+    keep_alive(ws)
+    return q_out, qd_out, payload_kg
 
 
 class SoilModel:
