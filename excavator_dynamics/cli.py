@@ -122,6 +122,7 @@ def cmd_warm(args: argparse.Namespace) -> int:
     import time
 
     from .dynamics.model import load_model
+    from .sim.command_policy import CommandPolicy, divergence
     from .sim.control import feedforward_pd
     from .sim.simulator import Simulator
     from .soil import load_soil
@@ -135,6 +136,8 @@ def cmd_warm(args: argparse.Namespace) -> int:
                 sim = Simulator(model, soil=soil, actuation=actuation)   # compiles the step's kernels
                 sim.step(2)
                 sim.snapshot()
+        CommandPolicy(Simulator(model)).engage_fallback()   # the node's hold law
+        divergence(sim, 1.0)
         model.inverse_dynamics(sim.q, sim.qd, sim.qd, tip_force_n=[0.0, 0.0, 0.0])
         model.bucket_tip(sim.q, sim.qd)
         feedforward_pd(model, 0.0, sim.q, sim.qd)      # the commander's law
