@@ -9,7 +9,7 @@ rosbags serializes the first snapshot's messages, later ones only patch their nu
 from __future__ import annotations
 
 import copy
-import math
+import operator
 import struct
 from collections.abc import Iterator, Mapping, Sequence
 from types import SimpleNamespace
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
 
 __all__ = ['CdrLayout', 'SnapshotEncoder', 'numeric_leaves']
 
-_IDENTITY_XYZW = (0.0, 0.0, 0.0, 1.0)
 _KINDS = {'float64': 'f8', 'int32': 'i4', 'uint32': 'u4'}
 
 
@@ -145,39 +144,46 @@ class SnapshotEncoder:
         self.ts, self.factory, self.chain = ts, factory, chain
         self.fast: dict[str, tuple[CdrLayout, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.learned = False
-        self._array_fields = [f for f, n in SNAPSHOT_VECTOR if f not in ('payload_mass_kg', 'cutting_depth_m')]
+        # SNAPSHOT_VECTOR ends with its two scalars, payload_mass_kg and cutting_depth_m (see _parts)
+        self._fields = operator.attrgetter(*(f for f, _ in SNAPSHOT_VECTOR))
+        self._width = sum(n for _, n in SNAPSHOT_VECTOR)
         self._keys = list(factory.SNAPSHOT_KEYS) + (['tf'] if chain is not None else [])
-        self._tf_rows = None if chain is None else [
-            (o, a, j) for o, a, j in zip(chain.origins_m[1:].tolist(), chain.axes[1:].tolist(),
-                                         chain.joint_index[1:].tolist(), strict=True)]
+        start = dict(zip((f for f, _ in SNAPSHOT_VECTOR),
+                         np.cumsum([0] + [n for _, n in SNAPSHOT_VECTOR]).tolist(), strict=False))
+        self._tf_inputs = [slice(start[f], start[f] + n) for f, n in
+                           (('joint_positions_rad', 4), ('base_position_m', 3), ('base_orientation_xyzw', 4))]
         # all fast topics' templates in one buffer, each placed so that its CDR body is 8-byte aligned
         self._big = b''
-        self._spans: list[tuple[str, int, int]] = []
+        self.spans: list[tuple[str, int, int]] = []
+        """``(topic key, start, length)`` of each fast topic's CDR in a row of :meth:`encode_many`."""
         self._f8_dst = self._f8_src = self._int_dst = self._int_src = np.zeros(0, dtype=np.int64)
 
+    @property
+    def complete(self) -> bool:
+        """True once every topic is encoded by patching (:attr:`spans` covers them all, in order)."""
+        return self.learned and len(self.fast) == len(self._keys)
+
+    def _parts(self, snap: Any) -> tuple[Any, ...]:
+        """The :data:`SNAPSHOT_VECTOR` fields of a snapshot, the two scalars last as one pair."""
+        values = self._fields(snap)
+        return (*values[:-2], values[-2:])
+
+    def vectors(self, snaps: Sequence[Any]) -> np.ndarray:
+        """(n, ·) value vectors of ``snaps``: the :data:`SNAPSHOT_VECTOR` numbers, then (with a chain) the
+        rows of ``/tf`` (:meth:`TfChain.values`), flattened."""
+        parts = self._parts
+        flat = np.concatenate([p for snap in snaps for p in parts(snap)], dtype=float)
+        if flat.size != len(snaps) * self._width:
+            raise ValueError(f'snapshots of {flat.size / len(snaps):g} numbers, expected {self._width}')
+        vecs = flat.reshape(len(snaps), -1)
+        if self.chain is None:
+            return vecs
+        tf = self.chain.values(*(vecs[:, sl] for sl in self._tf_inputs))
+        return np.concatenate([vecs, tf.reshape(len(vecs), -1)], axis=1)
+
     def vector(self, snap: Any) -> np.ndarray:
-        vals: list[float] = []
-        extend = vals.extend
-        for f in self._array_fields:
-            v = getattr(snap, f)
-            extend(v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v])
-        vals.append(float(snap.payload_mass_kg))
-        vals.append(float(snap.cutting_depth_m))
-        if self._tf_rows is not None:
-            extend(snap.base_position_m.tolist() if isinstance(snap.base_position_m, np.ndarray)
-                   else [float(x) for x in snap.base_position_m])
-            extend(snap.base_orientation_xyzw.tolist() if isinstance(snap.base_orientation_xyzw, np.ndarray)
-                   else [float(x) for x in snap.base_orientation_xyzw])
-            q = vals[:4]                              # joint_positions_rad come first
-            sin, cos = math.sin, math.cos
-            for origin, axis, j in self._tf_rows:
-                extend(origin)
-                if j >= 0:
-                    s = sin(0.5 * q[j])
-                    extend((axis[0] * s, axis[1] * s, axis[2] * s, cos(0.5 * q[j])))
-                else:
-                    extend(_IDENTITY_XYZW)
-        return np.array(vals)
+        """The value vector of one snapshot (:meth:`vectors`)."""
+        return np.concatenate(self._parts(snap), dtype=float) if self.chain is None else self.vectors([snap])[0]
 
     def messages(self, snap: Any, t_ns: int, vec: np.ndarray) -> dict[str, Any]:
         msgs = self.factory.snapshot(snap, t_ns)
@@ -233,14 +239,14 @@ class SnapshotEncoder:
             big.extend(b'\0' * ((4 - len(big)) % 8))       # (start + 4) % 8 == 0
             start = len(big)
             big.extend(layout.template)
-            self._spans.append((key, start, layout.length))
+            self.spans.append((key, start, layout.length))
             f8_dst.append((start + 4) // 8 + fd)
             f8_src.append(fs)
             int_dst.append((start + 4) // 4 + idst)
             int_src.append(isrc)
         big.extend(b'\0' * ((-len(big)) % 8))
         self._big = bytes(big)
-        if self._spans:
+        if self.spans:
             self._f8_dst, self._f8_src = np.concatenate(f8_dst), np.concatenate(f8_src)
             self._int_dst, self._int_src = np.concatenate(int_dst), np.concatenate(int_src)
 
@@ -251,19 +257,29 @@ class SnapshotEncoder:
         stamp = np.array(divmod(t_ns, NS_PER_S), dtype=np.uint32)
         return layout.patch(f8_dst, vec[f8_src], int_dst, stamp[int_src])
 
+    def encode_many(self, vecs: np.ndarray, t_ns: Sequence[int]) -> np.ndarray:
+        """(n, ·) uint8 rows: the fast topics' CDR of n snapshots (their :meth:`vectors`, stamps ``t_ns``),
+        each topic at its :attr:`spans` in a row (what :meth:`encode` patches for one, for n at once).
+        Only after the first :meth:`encode`."""
+        rows = np.tile(np.frombuffer(self._big, dtype=np.uint8), (len(vecs), 1))
+        rows.view('<f8')[:, self._f8_dst] = vecs[:, self._f8_src]
+        stamps = np.array([divmod(t, NS_PER_S) for t in t_ns], dtype=np.uint32)
+        rows.view('<u4')[:, self._int_dst] = stamps[:, self._int_src]
+        return rows
+
     def encode(self, snap: Any, t_ns: int, msgtypes: Mapping[str, str]) -> list[tuple[str, bytes]]:
         """Return ``[(topic key, CDR bytes)]`` for a snapshot (all published topics and /tf)."""
         vec = self.vector(snap)
         if not self.learned:
             self._learn(snap, t_ns, vec, msgtypes)
         out: list[tuple[str, bytes]] = []
-        if self._spans:
+        if self.spans:
             buf = bytearray(self._big)
             np.frombuffer(buf, dtype='<f8')[self._f8_dst] = vec[self._f8_src]
             np.frombuffer(buf, dtype='<u4')[self._int_dst] = np.array(divmod(t_ns, NS_PER_S),
                                                                       dtype=np.uint32)[self._int_src]
             view = memoryview(buf)
-            out = [(key, bytes(view[start:start + length])) for key, start, length in self._spans]
+            out = [(key, bytes(view[start:start + length])) for key, start, length in self.spans]
         if len(out) < len(self._keys):
             slow = self.messages(snap, t_ns, vec)
             out.extend((key, bytes(self.ts.serialize_cdr(slow[key], msgtypes[key])))

@@ -93,16 +93,18 @@ class TfChain(NamedTuple):
 
     def values(self, joint_positions_rad: np.ndarray, base_position_m: np.ndarray,
                base_orientation_xyzw: np.ndarray) -> np.ndarray:
-        """Return (k, 7) rows ``[x, y, z, qx, qy, qz, qw]`` of each transform, parent to child."""
-        out = np.zeros((len(self.children), 7))
-        out[:, :3] = self.origins_m
-        out[:, 6] = 1.0
-        out[0, :3] = base_position_m
-        out[0, 3:] = base_orientation_xyzw
+        """Return (k, 7) rows ``[x, y, z, qx, qy, qz, qw]`` of each transform, parent to child; given (n, ·)
+        arrays (n snapshots), (n, k, 7)."""
+        q = np.asarray(joint_positions_rad, dtype=float)
+        out = np.zeros((*q.shape[:-1], len(self.children), 7))
+        out[..., :3] = self.origins_m
+        out[..., 6] = 1.0
+        out[..., 0, :3] = base_position_m
+        out[..., 0, 3:] = base_orientation_xyzw
         moving = self.joint_index >= 0
-        half = 0.5 * np.asarray(joint_positions_rad, dtype=float)[self.joint_index[moving]]
-        out[moving, 3:6] = self.axes[moving] * np.sin(half)[:, None]
-        out[moving, 6] = np.cos(half)
+        half = 0.5 * q[..., self.joint_index[moving]]
+        out[..., moving, 3:6] = self.axes[moving] * np.sin(half)[..., None]
+        out[..., moving, 6] = np.cos(half)
         return out
 
 

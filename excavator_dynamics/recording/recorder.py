@@ -18,11 +18,11 @@ number (``run.mcap``, ``run_1.mcap``, ``run_2.mcap``, ...).
 from __future__ import annotations
 
 import atexit
+import collections
 import itertools
 import json
 import logging
 import os
-import queue
 import signal
 import threading
 import time
@@ -228,11 +228,10 @@ class Recorder:
             raise RecorderError(f'{self.path}: cannot write the recording: {_describe(exc)}') from exc
 
         self._on_error = on_error or (lambda err: _LOG.error('%s', err))
-        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._queue: collections.deque[Any] = collections.deque()   # append and popleft are thread-safe
         self._wake = threading.Event()
         self.writer_cpu_s = 0.0
         """CPU time the writer thread used (s), set when it ends (:meth:`close`)."""
-        self._poll_period_s = min(0.1, self._flush_period_s / 4)
         self._error: RecorderError | None = None
         self._closed = False
         self._close_lock = threading.Lock()
@@ -327,7 +326,7 @@ class Recorder:
     @property
     def backlog(self) -> int:
         """Items queued and not yet written (approximate)."""
-        return self._queue.qsize()
+        return len(self._queue)
 
     @property
     def closed(self) -> bool:
@@ -346,7 +345,7 @@ class Recorder:
                 return
             self._closed = True
             atexit.unregister(self._atexit)
-            self._queue.put(_STOP)
+            self._queue.append(_STOP)
             self._wake.set()
             self._thread.join(timeout_s)
 
@@ -365,7 +364,7 @@ class Recorder:
         if self._closed:
             raise RecorderError(f'recorder for {self.path} is closed')
         if self._error is None:          # after a failure the producer's calls are ignored
-            self._queue.put(item)
+            self._queue.append(item)
 
     def _fail(self, exc: BaseException) -> None:
         """Stop recording after a failed write: report once, keep the error, close what can be closed."""
@@ -398,25 +397,19 @@ class Recorder:
             self.writer_cpu_s = time.thread_time() - cpu0
 
     def _write_until_stopped(self) -> None:
-        last_flush = time.monotonic()
-        dirty = False
-        get, handle = self._queue.get_nowait, self._file.handle
+        take = self._queue.popleft
         while True:
-            while True:
-                try:
-                    item = get()
-                except queue.Empty:
-                    break
-                if item is _STOP:
-                    return
-                handle(item)
-                dirty = True
-            now = time.monotonic()
-            if dirty and now - last_flush >= self._flush_period_s:
-                self._file.flush()   # close the chunk and hand it to the OS: survives SIGKILL
-                last_flush, dirty = now, False
-            self._wake.wait(self._poll_period_s)
+            self._wake.wait(self._flush_period_s)
             self._wake.clear()
+            items = [take() for _ in range(len(self._queue))]
+            stop = self._closed and _STOP in items          # close() queued it last: write what came before
+            if stop:
+                items = items[:items.index(_STOP)]
+            if items:
+                self._file.write(items)      # a wake-up's snapshots are encoded and laid out at once
+                self._file.flush()           # close the chunk and hand it to the OS: survives SIGKILL
+            if stop:
+                return
 
 
 def finish_on_signals(recorder: Recorder,

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
+import struct
+from collections.abc import Mapping, Sequence
 from enum import IntEnum
 from typing import IO, TYPE_CHECKING, Any
 
@@ -37,8 +38,8 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2.metadata import dump_qos_v8
 
 from excavator_dynamics.recording import topics as topics_mod
-from excavator_dynamics.recording.cdr import CdrLayout, SnapshotEncoder
-from excavator_dynamics.recording.chunks import LeanChunkBuilder, add_many, lean_chunks_ok
+from excavator_dynamics.recording.cdr import SnapshotEncoder
+from excavator_dynamics.recording.chunks import LeanChunkBuilder, MessageRows, Record, add_block, lean_chunks_ok
 from excavator_dynamics.recording.messages import MessageFactory, stamp_ns
 from excavator_dynamics.recording.topics import TOPICS, Direction, Durability, Reliability, Topic
 
@@ -82,8 +83,6 @@ ROSBAG2_VERSION = 8
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
 """Chunk compressions by name."""
 
-_NO_INT = np.zeros(0, dtype=np.int64)
-_NO_U4 = np.zeros(0, dtype=np.uint32)
 
 
 class Item(IntEnum):
@@ -150,7 +149,7 @@ class RunFile:
         self.actuation = json.loads(info.get('actuation', '"force"'))
         for topic in topics_mod.of_actuation(self.actuation):
             self._channel_for(self._resolve(topic.name), topic.msgtype, topic)
-        self._applied_valves: list[list[float]] = []
+        self._applied_valves: list[float] = []
         self._applied_valves_t_ns = 0
         self._applied_valves_topic = self._resolve(APPLIED_VALVE_COMMANDS_TOPIC)
         if self.actuation == 'hydraulic':
@@ -161,11 +160,18 @@ class RunFile:
         self._channel_for(self._applied_topic, APPLIED_COMMANDS_MSGTYPE, None)
         self._applied: list[float] = []
         self._applied_t_ns = 0
-        self._applied_layouts: dict[int, tuple[CdrLayout, np.ndarray, np.ndarray]] = {}
+        self._rows_heads: dict[tuple[tuple[str, ...], int], bytes] = {}
         self._events: list[dict[str, Any]] = []
         self._events_t_ns = 0
         # written with the first message's log time, so that playback does not start with a gap
         self._description_pending = bool(robot_description)
+        # rows mode (lean chunks, every snapshot topic encoded by patching): the snapshots of a wake-up are
+        # written as one block of rows, the other records between them (see write)
+        self._rows: MessageRows | None = None
+        self._row_names: list[str] = []
+        self._row_spans: list[tuple[int, int]] = []
+        self._block: list[tuple[Any, int]] = []
+        self._gaps: list[list[Record]] = [[]]
         self._stream.flush()
 
     def resolve(self, topic: str) -> str:
@@ -174,16 +180,37 @@ class RunFile:
             return self._resolve(topics_mod.BY_KEY[topic].name)
         return self._resolve(topic)
 
-    def handle(self, item: tuple[Any, ...]) -> None:
-        """Write one work item (an :class:`Item` tuple)."""
+    def write(self, items: Sequence[tuple[Any, ...]]) -> None:
+        """Write work items (:class:`Item` tuples; a wake-up's worth), in order.
+
+        In rows mode the snapshots among them become one block of rows (:class:`MessageRows`: encoded and
+        laid out for all of them at once with numpy) and every other message a record between the rows, in
+        item order; a flush, new run information or a snapshot that needs rosbags first writes the block.
+        """
+        for item in items:
+            self._handle(item)
+        self._write_block()
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
         kind = item[0]
         if kind == Item.SNAPSHOT:
             _, snap, t_ns = item
-            self._write_snapshot(snap, stamp_ns(snap.time_s) if t_ns is None else t_ns)
+            t_ns = stamp_ns(snap.time_s) if t_ns is None else t_ns
+            if self._rows is not None:
+                self._write_batches()
+                self._block.append((snap, t_ns))
+                self._gaps.append([])
+                self._write_extras(snap, t_ns)
+            else:
+                self._write_snapshot(snap, t_ns)
+        elif kind == Item.APPLIED:
+            _, t_ns, values = item
+            self._applied.extend(values)
+            self._applied_t_ns = t_ns
         elif kind == Item.RAW:
             _, name, msgtype, t_ns, data, event = item
             index = self.counts.get(name, 0)
-            self._write_cdr(name, msgtype, t_ns, data)
+            self._add(name, msgtype, t_ns, data)
             if event is not None:
                 self._events.append({'topic': name, 'index': index, 'receive_time_ns': t_ns, **event})
                 self._events_t_ns = t_ns
@@ -191,27 +218,26 @@ class RunFile:
             _, name, msgtype, t_ns, msg = item
             if isinstance(msg, tuple) and msg and msg[0] == 'terrain':
                 msg = self._factory.terrain(t_ns, msg[1], msg[2])
-            self._write_cdr(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
-        elif kind == Item.APPLIED:
-            _, t_ns, values = item
-            self._applied.extend(values)
-            self._applied_t_ns = t_ns
+            self._add(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
         elif kind == Item.APPLIED_VALVES:
             _, self._applied_valves_t_ns, row = item
-            self._applied_valves.append(row)
+            self._applied_valves.extend(row)
         elif kind == Item.FLUSH:
             self.flush()
         elif kind == Item.INFO:
+            self._write_block()
             self._writer.add_metadata(RUN_INFO_NAME, item[1])
 
     def flush(self) -> None:
         """Write the pending sidecar batches, close the open chunk and hand it to the OS (survives SIGKILL)."""
         self._write_batches()
+        self._write_block()
         self._writer.flush()
 
     def finish(self) -> None:
         """Write what is pending and the summary (the file is then finished)."""
         self._write_batches()
+        self._write_block()
         if self._description_pending:        # nothing else was recorded
             self._description_pending = False
             self._write_msg('robot_description', 0, self._factory.String(data=self._robot_description))
@@ -264,88 +290,101 @@ class RunFile:
             self.counts[name] = 0
         return cid
 
-    def _write_cdr(self, name: str, msgtype: str, t_ns: int, data: bytes) -> None:
-        if self._description_pending:
-            self._description_pending = False
-            self._write_msg('robot_description', t_ns, self._factory.String(data=self._robot_description))
+    def _record(self, name: str, msgtype: str, t_ns: int, data: bytes) -> Record:
+        """A message record of topic ``name`` (its channel made if new; takes its sequence number)."""
         cid = self._channels.get(name)
         if cid is None:
             cid = self._channel_for(name, msgtype, None)
-        self._writer.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns,
-                                 sequence=self.counts[name])
-        self.counts[name] += 1
+        seq = self.counts[name]
+        self.counts[name] = seq + 1
+        return cid, seq, t_ns, data
+
+    def _add(self, name: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        """Write a message: in rows mode a record between the block's rows, else to the open chunk now."""
+        if self._rows is not None:
+            self._gaps[-1].append(self._record(name, msgtype, t_ns, data))
+            return
+        if self._description_pending:
+            self._description_pending = False
+            self._write_msg('robot_description', t_ns, self._factory.String(data=self._robot_description))
+        cid, seq, _, _ = self._record(name, msgtype, t_ns, data)
+        self._writer.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
 
     def _write_msg(self, key: str, t_ns: int, msg: Any) -> None:
         name, msgtype = self._key_names[key]
-        self._write_cdr(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
+        self._add(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
 
-    def _write_snapshot(self, snap: Any, t_ns: int) -> None:
-        self._write_batches()
-        encoded = self._encoder.encode(snap, t_ns, self._msgtypes)
-        if self._lean and not self._description_pending:
-            records = []
-            for key, data in encoded:
-                name = self._key_names[key][0]
-                records.append((self._channels[name], self.counts[name], data))
-                self.counts[name] += 1
-            add_many(self._writer, t_ns, records)
-        else:
-            for key, data in encoded:
-                self._write_cdr(self._key_names[key][0], self._msgtypes[key], t_ns, data)
+    def _write_extras(self, snap: Any, t_ns: int) -> None:
+        """A snapshot's messages besides the encoder's: a hydraulic run's circuit topics."""
         if self.actuation == 'hydraulic':
             for key, msg in self._factory.hydraulic(snap, t_ns).items():
                 self._write_msg(key, t_ns, msg)
-        terrain = getattr(snap, 'terrain_points_m', None)
-        if terrain is not None:
-            self._write_msg('terrain', t_ns, self._factory.terrain(t_ns, terrain))
 
-    def _applied_cdr(self, rows: int, values: list[float]) -> bytes:
-        """CDR of an applied-commands batch: rosbags serializes the first batch of each row count, later
-        ones patch their numbers into it (a :class:`CdrLayout`)."""
-        entry = self._applied_layouts.get(rows)
-        if entry is None:
-            cols = len(APPLIED_COMMAND_LABELS)
-            dim = self._ts.types['std_msgs/msg/MultiArrayDimension']
-            layout = self._ts.types['std_msgs/msg/MultiArrayLayout'](
-                dim=[dim(label='command', size=rows, stride=rows * cols),
-                     dim(label=','.join(APPLIED_COMMAND_LABELS), size=cols, stride=cols)], data_offset=0)
-            msg = self._factory.Float64MultiArray(layout=layout, data=np.array(values))
-            data = bytes(self._ts.serialize_cdr(msg, APPLIED_COMMANDS_MSGTYPE))
-            try:
-                cdr = CdrLayout(self._ts, APPLIED_COMMANDS_MSGTYPE, msg)
-                order = np.array([int(p.split('.')[1]) for p in cdr.f8_paths], dtype=np.int64)
-                slots = cdr.f8_index
-                entry = (cdr, slots, order)
-                if cdr.patch(slots, np.array(values)[order], _NO_INT, _NO_U4) != data:
-                    entry = None
-            except ValueError:
-                entry = None
-            if entry is not None and len(self._applied_layouts) <= 64:
-                self._applied_layouts[rows] = entry
-            return data
-        cdr, slots, order = entry
-        return cdr.patch(slots, np.array(values)[order], _NO_INT, _NO_U4)
+    def _write_snapshot(self, snap: Any, t_ns: int) -> None:
+        """One snapshot, message by message (the first, or every one outside rows mode); enter rows mode
+        once the encoder has learned every topic, if the lean chunk builder is in use."""
+        self._write_batches()
+        for key, data in self._encoder.encode(snap, t_ns, self._msgtypes):
+            self._add(self._key_names[key][0], self._msgtypes[key], t_ns, data)
+        self._write_extras(snap, t_ns)
+        if self._lean and self._encoder.complete:
+            spans = self._encoder.spans
+            self._row_names = [self._key_names[key][0] for key, _, _ in spans]
+            self._row_spans = [(start, length) for _, start, length in spans]
+            self._rows = MessageRows([self._channels[name] for name in self._row_names],
+                                     [length for _, length in self._row_spans])
+
+    def _write_block(self) -> None:
+        """Rows mode: write the block, its snapshots' rows (encoded at once) and the records between them."""
+        if self._rows is None or not (self._block or any(self._gaps)):
+            return
+        times = [t for _, t in self._block]
+        rows = None
+        if self._block:
+            encoder = self._encoder
+            cdr = encoder.encode_many(encoder.vectors([snap for snap, _ in self._block]), times)
+            rows = self._rows.build(cdr, self._row_spans, [self.counts[name] for name in self._row_names], times)
+            for name in self._row_names:
+                self.counts[name] += len(times)
+        add_block(self._writer, self._gaps, self._rows, rows, times)
+        self._block, self._gaps = [], [[]]
+
+    def _rows_cdr(self, labels: tuple[str, ...], values: list[float]) -> bytes:
+        """CDR of a std_msgs/Float64MultiArray of rows of ``labels`` (``values`` row after row).
+
+        rosbags serializes the first batch of each shape; its bytes up to the numbers (the last field, a
+        float64 sequence, whose length is in those bytes) are kept, checked, and later batches of that shape
+        are those bytes and their numbers.
+        """
+        key = (labels, len(values))
+        head = self._rows_heads.get(key)
+        if head is not None:
+            return head + struct.pack(f'<{len(values)}d', *values)
+        cols, rows = len(labels), len(values) // len(labels)
+        dim = self._ts.types['std_msgs/msg/MultiArrayDimension']
+        layout = self._ts.types['std_msgs/msg/MultiArrayLayout'](
+            dim=[dim(label='command', size=rows, stride=rows * cols),
+                 dim(label=','.join(labels), size=cols, stride=cols)], data_offset=0)
+        msg = self._factory.Float64MultiArray(layout=layout, data=np.array(values, dtype=float))
+        data = bytes(self._ts.serialize_cdr(msg, APPLIED_COMMANDS_MSGTYPE))
+        head = data[:len(data) - 8 * len(values)]
+        if head + struct.pack(f'<{len(values)}d', *values) == data and len(self._rows_heads) < 64:
+            self._rows_heads[key] = head
+        return data
 
     def _write_batches(self) -> None:
         """Write the applied commands and command events gathered since the last snapshot, one message each."""
         if self._applied:
-            rows = len(self._applied) // len(APPLIED_COMMAND_LABELS)
-            self._write_cdr(self._applied_topic, APPLIED_COMMANDS_MSGTYPE, self._applied_t_ns,
-                            self._applied_cdr(rows, self._applied))
+            self._add(self._applied_topic, APPLIED_COMMANDS_MSGTYPE, self._applied_t_ns,
+                      self._rows_cdr(APPLIED_COMMAND_LABELS, self._applied))
             self._applied = []
         if self._applied_valves:
-            rows, cols = len(self._applied_valves), len(APPLIED_VALVE_COMMAND_LABELS)
-            dim = self._ts.types['std_msgs/msg/MultiArrayDimension']
-            layout = self._ts.types['std_msgs/msg/MultiArrayLayout'](
-                dim=[dim(label='command', size=rows, stride=rows * cols),
-                     dim(label=','.join(APPLIED_VALVE_COMMAND_LABELS), size=cols, stride=cols)], data_offset=0)
-            msg = self._factory.Float64MultiArray(layout=layout, data=np.ravel(self._applied_valves))
-            self._write_cdr(self._applied_valves_topic, APPLIED_COMMANDS_MSGTYPE, self._applied_valves_t_ns,
-                            bytes(self._ts.serialize_cdr(msg, APPLIED_COMMANDS_MSGTYPE)))
+            self._add(self._applied_valves_topic, APPLIED_COMMANDS_MSGTYPE, self._applied_valves_t_ns,
+                      self._rows_cdr(APPLIED_VALVE_COMMAND_LABELS, self._applied_valves))
             self._applied_valves = []
         if self._events:
             text = json.dumps(self._events)
-            self._write_cdr(self._events_topic, COMMAND_EVENTS_MSGTYPE, self._events_t_ns,
+            self._add(self._events_topic, COMMAND_EVENTS_MSGTYPE, self._events_t_ns,
                             bytes(self._ts.serialize_cdr(self._factory.String(data=text),
                                                          COMMAND_EVENTS_MSGTYPE)))
             self._events = []
