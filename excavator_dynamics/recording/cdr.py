@@ -157,6 +157,9 @@ class SnapshotEncoder:
         self.spans: list[tuple[str, int, int]] = []
         """``(topic key, start, length)`` of each fast topic's CDR in a row of :meth:`encode_many`."""
         self._f8_dst = self._f8_src = self._int_dst = self._int_src = np.zeros(0, dtype=np.int64)
+        self.last_vector: tuple[Any, np.ndarray] | None = None
+        """The last snapshot :meth:`encode` took and its value vector (without /tf): a recorder of the
+        snapshots a node publishes takes them from here instead of gathering them again."""
 
     @property
     def complete(self) -> bool:
@@ -168,14 +171,18 @@ class SnapshotEncoder:
         values = self._fields(snap)
         return (*values[:-2], values[-2:])
 
-    def vectors(self, snaps: Sequence[Any]) -> np.ndarray:
+    def vectors(self, snaps: Sequence[Any], numbers: Sequence[np.ndarray | None] | None = None) -> np.ndarray:
         """(n, ·) value vectors of ``snaps``: the :data:`SNAPSHOT_VECTOR` numbers, then (with a chain) the
-        rows of ``/tf`` (:meth:`TfChain.values`), flattened."""
-        parts = self._parts
-        flat = np.concatenate([p for snap in snaps for p in parts(snap)], dtype=float)
-        if flat.size != len(snaps) * self._width:
-            raise ValueError(f'snapshots of {flat.size / len(snaps):g} numbers, expected {self._width}')
-        vecs = flat.reshape(len(snaps), -1)
+        rows of ``/tf`` (:meth:`TfChain.values`), flattened. ``numbers``: the first part of each, if known
+        already (another encoder's :attr:`last_vector` of the same snapshot; None where not)."""
+        if numbers is not None and all(v is not None for v in numbers):
+            vecs = np.array(numbers, dtype=float)
+        else:
+            parts = self._parts
+            vecs = np.concatenate([p for snap in snaps for p in parts(snap)], dtype=float)
+        if vecs.size != len(snaps) * self._width:
+            raise ValueError(f'snapshots of {vecs.size / len(snaps):g} numbers, expected {self._width}')
+        vecs = vecs.reshape(len(snaps), -1)
         if self.chain is None:
             return vecs
         tf = self.chain.values(*(vecs[:, sl] for sl in self._tf_inputs))
@@ -270,6 +277,7 @@ class SnapshotEncoder:
     def encode(self, snap: Any, t_ns: int, msgtypes: Mapping[str, str]) -> list[tuple[str, bytes]]:
         """Return ``[(topic key, CDR bytes)]`` for a snapshot (all published topics and /tf)."""
         vec = self.vector(snap)
+        self.last_vector = (snap, vec)
         if not self.learned:
             self._learn(snap, t_ns, vec, msgtypes)
         out: list[tuple[str, bytes]] = []

@@ -189,6 +189,9 @@ class Recorder:
             identical bytes with the installed mcap).
         on_error: called once, on the writer thread, with the :class:`RecorderError` when writing fails
             (default: logged at ERROR with the ``logging`` module).
+        published: the encoder of the node's published topics (``StatePublication.encoder``): :meth:`write`
+            takes each snapshot's numbers from its :attr:`SnapshotEncoder.last_vector` when that is the
+            same snapshot, instead of the writer gathering them again (optional).
 
     Raises:
         RecorderError: a bad argument, or the file cannot be created (the message names it).
@@ -199,7 +202,8 @@ class Recorder:
                  node_name: str = topics_mod.NODE_NAME, namespace: str = '/',
                  flush_period_s: float = 0.5, chunk_size_bytes: int = 512 * 1024,
                  compression: str = 'lz4', tf: bool = True, lean_chunks: bool = True,
-                 on_error: Callable[[RecorderError], None] | None = None) -> None:
+                 on_error: Callable[[RecorderError], None] | None = None,
+                 published: SnapshotEncoder | None = None) -> None:
         if flush_period_s <= 0.0:
             raise RecorderError(f'flush_period_s must be > 0, got {flush_period_s}')
         if compression not in COMPRESSIONS:
@@ -227,6 +231,7 @@ class Recorder:
             stream.close()
             raise RecorderError(f'{self.path}: cannot write the recording: {_describe(exc)}') from exc
 
+        self._published = published
         self._on_error = on_error or (lambda err: _LOG.error('%s', err))
         self._queue: collections.deque[Any] = collections.deque()   # append and popleft are thread-safe
         self._wake = threading.Event()
@@ -245,11 +250,13 @@ class Recorder:
     def record_snapshot(self, snapshot: Any) -> None:
         """Queue a Snapshot (immutable, not copied): all published topics and ``/tf``, stamped
         ``round(snapshot.time_s * 1e9)``; :meth:`write` takes the node's exact stamp instead."""
-        self._put((Item.SNAPSHOT, snapshot, None))
+        self._put((Item.SNAPSHOT, snapshot, None, None))
 
     def write(self, time_ns: int, snapshot: Any) -> None:
         """The node's recorder hook: queue ``snapshot`` published at ``time_ns`` (sim time, ns)."""
-        self._put((Item.SNAPSHOT, snapshot, int(time_ns)))
+        last = None if self._published is None else self._published.last_vector
+        self._put((Item.SNAPSHOT, snapshot, int(time_ns), last[1] if last is not None and last[0] is snapshot
+                   else None))
 
     def record_applied_command(self, step: int, slew_torque_nm: float,
                                cylinder_forces_n: Sequence[float] | np.ndarray, *,

@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import os
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from enum import IntEnum
 from typing import IO, TYPE_CHECKING, Any
 
@@ -88,7 +88,7 @@ COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none'
 class Item(IntEnum):
     """Kinds of work item the recorder queues (the first element of each item tuple)."""
 
-    SNAPSHOT = 0    # (SNAPSHOT, snapshot, time_ns or None)
+    SNAPSHOT = 0    # (SNAPSHOT, snapshot, time_ns or None, its SNAPSHOT_VECTOR numbers or None)
     RAW = 1         # (RAW, topic name, msgtype, time_ns, cdr bytes, command event or None)
     MSG = 2         # (MSG, topic name, msgtype, time_ns, rosbags message or ('terrain', points, frame))
     APPLIED = 3     # (APPLIED, time_ns, (step, slew, boom, arm, bucket))
@@ -170,8 +170,13 @@ class RunFile:
         self._rows: MessageRows | None = None
         self._row_names: list[str] = []
         self._row_spans: list[tuple[int, int]] = []
-        self._block: list[tuple[Any, int]] = []
+        self._block: list[tuple[Any, int, np.ndarray | None]] = []
         self._gaps: list[list[Record]] = [[]]
+        self._hydraulic = self.actuation == 'hydraulic'
+        self._handlers: dict[int, Callable[[tuple[Any, ...]], None]] = {
+            Item.SNAPSHOT: self._on_snapshot, Item.APPLIED: self._on_applied, Item.RAW: self._on_raw,
+            Item.MSG: self._on_msg, Item.APPLIED_VALVES: self._on_applied_valves,
+            Item.FLUSH: lambda _item: self.flush(), Item.INFO: self._on_info}
         self._stream.flush()
 
     def resolve(self, topic: str) -> str:
@@ -187,46 +192,49 @@ class RunFile:
         laid out for all of them at once with numpy) and every other message a record between the rows, in
         item order; a flush, new run information or a snapshot that needs rosbags first writes the block.
         """
+        handlers = self._handlers
         for item in items:
-            self._handle(item)
+            handlers[item[0]](item)
         self._write_block()
 
-    def _handle(self, item: tuple[Any, ...]) -> None:
-        kind = item[0]
-        if kind == Item.SNAPSHOT:
-            _, snap, t_ns = item
-            t_ns = stamp_ns(snap.time_s) if t_ns is None else t_ns
-            if self._rows is not None:
-                self._write_batches()
-                self._block.append((snap, t_ns))
-                self._gaps.append([])
-                self._write_extras(snap, t_ns)
-            else:
-                self._write_snapshot(snap, t_ns)
-        elif kind == Item.APPLIED:
-            _, t_ns, values = item
-            self._applied.extend(values)
-            self._applied_t_ns = t_ns
-        elif kind == Item.RAW:
-            _, name, msgtype, t_ns, data, event = item
-            index = self.counts.get(name, 0)
-            self._add(name, msgtype, t_ns, data)
-            if event is not None:
-                self._events.append({'topic': name, 'index': index, 'receive_time_ns': t_ns, **event})
-                self._events_t_ns = t_ns
-        elif kind == Item.MSG:
-            _, name, msgtype, t_ns, msg = item
-            if isinstance(msg, tuple) and msg and msg[0] == 'terrain':
-                msg = self._factory.terrain(t_ns, msg[1], msg[2])
-            self._add(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
-        elif kind == Item.APPLIED_VALVES:
-            _, self._applied_valves_t_ns, row = item
-            self._applied_valves.extend(row)
-        elif kind == Item.FLUSH:
-            self.flush()
-        elif kind == Item.INFO:
-            self._write_block()
-            self._writer.add_metadata(RUN_INFO_NAME, item[1])
+    def _on_snapshot(self, item: tuple[Any, ...]) -> None:
+        _, snap, t_ns, numbers = item
+        t_ns = stamp_ns(snap.time_s) if t_ns is None else t_ns
+        if self._rows is None:
+            self._write_snapshot(snap, t_ns)
+            return
+        if self._applied or self._events or self._applied_valves:
+            self._write_batches()
+        self._block.append((snap, t_ns, numbers))
+        self._gaps.append([])
+        if self._hydraulic:
+            self._write_extras(snap, t_ns)
+
+    def _on_applied(self, item: tuple[Any, ...]) -> None:
+        _, self._applied_t_ns, values = item
+        self._applied.extend(values)
+
+    def _on_applied_valves(self, item: tuple[Any, ...]) -> None:
+        _, self._applied_valves_t_ns, row = item
+        self._applied_valves.extend(row)
+
+    def _on_raw(self, item: tuple[Any, ...]) -> None:
+        _, name, msgtype, t_ns, data, event = item
+        index = self.counts.get(name, 0)
+        self._add(name, msgtype, t_ns, data)
+        if event is not None:
+            self._events.append({'topic': name, 'index': index, 'receive_time_ns': t_ns, **event})
+            self._events_t_ns = t_ns
+
+    def _on_msg(self, item: tuple[Any, ...]) -> None:
+        _, name, msgtype, t_ns, msg = item
+        if isinstance(msg, tuple) and msg and msg[0] == 'terrain':
+            msg = self._factory.terrain(t_ns, msg[1], msg[2])
+        self._add(name, msgtype, t_ns, bytes(self._ts.serialize_cdr(msg, msgtype)))
+
+    def _on_info(self, item: tuple[Any, ...]) -> None:
+        self._write_block()
+        self._writer.add_metadata(RUN_INFO_NAME, item[1])
 
     def flush(self) -> None:
         """Write the pending sidecar batches, close the open chunk and hand it to the OS (survives SIGKILL)."""
@@ -316,9 +324,8 @@ class RunFile:
 
     def _write_extras(self, snap: Any, t_ns: int) -> None:
         """A snapshot's messages besides the encoder's: a hydraulic run's circuit topics."""
-        if self.actuation == 'hydraulic':
-            for key, msg in self._factory.hydraulic(snap, t_ns).items():
-                self._write_msg(key, t_ns, msg)
+        for key, msg in self._factory.hydraulic(snap, t_ns).items():
+            self._write_msg(key, t_ns, msg)
 
     def _write_snapshot(self, snap: Any, t_ns: int) -> None:
         """One snapshot, message by message (the first, or every one outside rows mode); enter rows mode
@@ -326,7 +333,8 @@ class RunFile:
         self._write_batches()
         for key, data in self._encoder.encode(snap, t_ns, self._msgtypes):
             self._add(self._key_names[key][0], self._msgtypes[key], t_ns, data)
-        self._write_extras(snap, t_ns)
+        if self._hydraulic:
+            self._write_extras(snap, t_ns)
         if self._lean and self._encoder.complete:
             spans = self._encoder.spans
             self._row_names = [self._key_names[key][0] for key, _, _ in spans]
@@ -338,11 +346,12 @@ class RunFile:
         """Rows mode: write the block, its snapshots' rows (encoded at once) and the records between them."""
         if self._rows is None or not (self._block or any(self._gaps)):
             return
-        times = [t for _, t in self._block]
+        times = [t for _, t, _ in self._block]
         rows = None
         if self._block:
             encoder = self._encoder
-            cdr = encoder.encode_many(encoder.vectors([snap for snap, _ in self._block]), times)
+            vecs = encoder.vectors([snap for snap, _, _ in self._block], [numbers for _, _, numbers in self._block])
+            cdr = encoder.encode_many(vecs, times)
             rows = self._rows.build(cdr, self._row_spans, [self.counts[name] for name in self._row_names], times)
             for name in self._row_names:
                 self.counts[name] += len(times)

@@ -95,7 +95,8 @@ class StatePublication:
         self._pump_p = topic_type('pump_pressure')()
         self._pump_q = topic_type('pump_flow')()
         ts = typestore()
-        self._encoder = SnapshotEncoder(ts, MessageFactory(ts, joint_names, cylinder_names), None)
+        #: the CDR encoder of the state topics (a recorder takes each snapshot's numbers from it: recording_hooks)
+        self.encoder = SnapshotEncoder(ts, MessageFactory(ts, joint_names, cylinder_names), None)
         self._msgtypes = {key: tp.BY_KEY[key].msgtype for key in STATE_KEYS}
         #: (index in the encoder's output, the publisher's own publish_raw) per published state topic, in
         #: STATE_KEYS order: set at the first CDR publication. rclpy's ``Publisher.publish`` adds a use guard
@@ -109,8 +110,8 @@ class StatePublication:
         ``joint_states`` goes first: it is what a controller waits for; the circuit's topics come last.
         """
         if self.frames == ENCODER_FRAMES:
-            encoded = self._encoder.encode(snap, t_ns, self._msgtypes)
-            if len(self._encoder.fast) == len(STATE_KEYS):
+            encoded = self.encoder.encode(snap, t_ns, self._msgtypes)
+            if len(self.encoder.fast) == len(STATE_KEYS):
                 if self._raw is None:
                     slot = {key: i for i, (key, _) in enumerate(encoded)}
                     self._raw = [(slot[key], self.publishers[key].handle.publish_raw)

@@ -73,7 +73,8 @@ class NodeRecording:
                                      soil=None if soil is None else soil.config)
             recorder = McapRecorder(path, model=node.model, info=info, node_name=node.get_name(),
                                     namespace=node.get_namespace(),
-                                    on_error=lambda error: node.get_logger().error(str(error)))
+                                    on_error=lambda error: node.get_logger().error(str(error)),
+                                    published=node.publication.encoder)
             self.set(recorder)
             if soil is not None:
                 recorder.record_terrain(node.sim_time_ns, node.terrain_points(),
