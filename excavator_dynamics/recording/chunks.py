@@ -136,9 +136,10 @@ def add_block(writer: McapWriter, loose: Sequence[Sequence[Record]], rows: Messa
     pack = _HEADER.pack
     view = memoryview(row_bytes.tobytes()) if n else memoryview(b'')
     length = rows.length if n else 0
+    index_of = builder.index_of
     for i, gap in enumerate(loose):
         for cid, seq, t, data in gap:
-            builder.index_of(cid).append((t, offset))
+            index_of(cid).append((t, offset))
             parts.append(pack(Opcode.MESSAGE, 22 + len(data), cid, seq, t, t))
             parts.append(data)
             offset += 31 + len(data)

@@ -87,6 +87,8 @@ __all__ = [
 
 _LOG = logging.getLogger(__name__)
 _STOP = object()
+_APPLIED = int(Item.APPLIED)     # the producer's most frequent items: plain ints
+_SNAPSHOT = int(Item.SNAPSHOT)
 
 
 class RecorderError(RuntimeError):
@@ -235,6 +237,7 @@ class Recorder:
         self._on_error = on_error or (lambda err: _LOG.error('%s', err))
         self._queue: collections.deque[Any] = collections.deque()   # append and popleft are thread-safe
         self._wake = threading.Event()
+        self._first_snapshot = True
         self.writer_cpu_s = 0.0
         """CPU time the writer thread used (s), set when it ends (:meth:`close`)."""
         self._error: RecorderError | None = None
@@ -250,13 +253,13 @@ class Recorder:
     def record_snapshot(self, snapshot: Any) -> None:
         """Queue a Snapshot (immutable, not copied): all published topics and ``/tf``, stamped
         ``round(snapshot.time_s * 1e9)``; :meth:`write` takes the node's exact stamp instead."""
-        self._put((Item.SNAPSHOT, snapshot, None, None))
+        self._put_snapshot((_SNAPSHOT, snapshot, None, None))
 
     def write(self, time_ns: int, snapshot: Any) -> None:
         """The node's recorder hook: queue ``snapshot`` published at ``time_ns`` (sim time, ns)."""
         last = None if self._published is None else self._published.last_vector
-        self._put((Item.SNAPSHOT, snapshot, int(time_ns), last[1] if last is not None and last[0] is snapshot
-                   else None))
+        self._put_snapshot((_SNAPSHOT, snapshot, int(time_ns),
+                            last[1] if last is not None and last[0] is snapshot else None))
 
     def record_applied_command(self, step: int, slew_torque_nm: float,
                                cylinder_forces_n: Sequence[float] | np.ndarray, *,
@@ -266,9 +269,8 @@ class Recorder:
         This is what :func:`excavator_dynamics.bag.replay` applies: call it after every ``sim.command``
         (received commands, hold / timeout fallbacks, scenario controllers alike).
         """
-        f = cylinder_forces_n
-        self._put((Item.APPLIED, int(time_ns), (float(step), float(slew_torque_nm), float(f[0]), float(f[1]),
-                                                float(f[2]))))
+        forces = cylinder_forces_n.tolist() if isinstance(cylinder_forces_n, np.ndarray) else list(cylinder_forces_n)
+        self._put((_APPLIED, int(time_ns), (step, slew_torque_nm, *forces)))     # numbers, packed as float64
 
     def record_applied_valve_command(self, step: int, spools: Sequence[float] | np.ndarray, *,
                                      time_ns: int) -> None:
@@ -372,6 +374,12 @@ class Recorder:
             raise RecorderError(f'recorder for {self.path} is closed')
         if self._error is None:          # after a failure the producer's calls are ignored
             self._queue.append(item)
+
+    def _put_snapshot(self, item: tuple[Any, ...]) -> None:
+        self._put(item)
+        if self._first_snapshot:     # the writer learns the snapshots' encoding at once, not a flush period on
+            self._first_snapshot = False
+            self._wake.set()
 
     def _fail(self, exc: BaseException) -> None:
         """Stop recording after a failed write: report once, keep the error, close what can be closed."""
