@@ -102,17 +102,15 @@ class MessageRows:
         self._template = np.frombuffer(bytes(template), dtype=np.uint8)
         self._stamp_bytes = np.array(stamp_bytes, dtype=np.int64)
 
-    def build(self, datas: np.ndarray, spans: Sequence[tuple[int, int]], sequences: Sequence[int],
-              t_ns: Sequence[int]) -> np.ndarray:
-        """(n, :attr:`length`) uint8: row i holds message k with data ``datas[i, start_k:start_k + length_k]``
-        (``spans[k]``), sequence ``sequences[k] + i`` and log and publish time ``t_ns[i]``."""
-        n = len(t_ns)
+    def build(self, datas: Sequence[np.ndarray], sequences: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """(n, :attr:`length`) uint8: row i holds message k with data ``datas[k][i]`` (an (n, length_k)
+        uint8 array each), sequence ``sequences[i, k]`` and log and publish time ``times[i, k]``."""
+        n = len(times)
         rows = np.tile(self._template, (n, 1))
-        for offset, (start, length) in zip(self._data_offsets, spans, strict=True):
-            rows[:, offset:offset + length] = datas[:, start:start + length]
+        for offset, data in zip(self._data_offsets, datas, strict=True):
+            rows[:, offset:offset + data.shape[1]] = data
         stamps = np.empty((n, len(self.channel_ids)), dtype=self._STAMPS)
-        stamps['sequence'] = np.asarray(sequences, dtype=np.uint32) + np.arange(n, dtype=np.uint32)[:, None]
-        times = np.asarray(t_ns, dtype=np.uint64)[:, None]
+        stamps['sequence'] = sequences
         stamps['log_time'] = times
         stamps['publish_time'] = times
         rows[:, self._stamp_bytes] = stamps.view(np.uint8).reshape(n, -1)
@@ -120,50 +118,55 @@ class MessageRows:
 
 
 def add_block(writer: McapWriter, loose: Sequence[Sequence[Record]], rows: MessageRows | None = None,
-              row_bytes: np.ndarray | None = None, t_ns: Sequence[int] = ()) -> None:
-    """Add n publications' rows (``row_bytes`` from ``rows.build``, logged at ``t_ns``) to the writer's open
-    chunk, the records ``loose[i]`` before row i and ``loose[n]`` after the last: what ``Writer.add_message``
-    does for each of their messages in that order (statistics, chunk, message indexes)."""
+              row_bytes: np.ndarray | None = None, times: np.ndarray | None = None) -> None:
+    """Add n publications' rows (``row_bytes`` from ``rows.build`` with log times ``times``, (n, k)) to the
+    writer's open chunk, the records ``loose[i]`` before row i and ``loose[n]`` after the last: what
+    ``Writer.add_message`` does for each of their messages in that order (statistics, chunk, indexes)."""
     builder: LeanChunkBuilder = writer._Writer__chunk_builder
     stats = writer._Writer__statistics
     out = builder.record_writer._buffer
     offset = out.tell()
-    indices, counts = builder.message_indices, stats.channel_message_counts
-    n = len(t_ns)
-    parts: list[bytes | memoryview] = []
+    counts = stats.channel_message_counts
+    n = 0 if times is None else len(times)
     row_starts: list[int] = []
-    times = list(t_ns)
-    pack = _HEADER.pack
-    view = memoryview(row_bytes.tobytes()) if n else memoryview(b'')
+    loose_times: list[int] = []
+    pack, write = _HEADER.pack, out.write
+    view = memoryview(row_bytes.reshape(-1)) if n else memoryview(b'')
     length = rows.length if n else 0
     index_of = builder.index_of
+    pending = 0             # rows not yet written: consecutive rows go to the chunk in one write
     for i, gap in enumerate(loose):
+        if gap and pending < i:
+            write(view[pending * length:i * length])
+            pending = i
         for cid, seq, t, data in gap:
             index_of(cid).append((t, offset))
-            parts.append(pack(Opcode.MESSAGE, 22 + len(data), cid, seq, t, t))
-            parts.append(data)
+            write(pack(Opcode.MESSAGE, 22 + len(data), cid, seq, t, t))
+            write(data)
             offset += 31 + len(data)
             counts[cid] += 1
-            times.append(t)
+            loose_times.append(t)
         if i < n:
             if i == 0:      # the rows' indexes and counts, made in the order their first messages come
-                row_indices = [builder.index_of(cid) for cid in rows.channel_ids]
+                row_indices = [index_of(cid) for cid in rows.channel_ids]
                 for cid in rows.channel_ids:
                     counts[cid] += n
             row_starts.append(offset)
-            parts.append(view[i * length:(i + 1) * length])
             offset += length
+    if pending < n:
+        write(view[pending * length:n * length])
     if n:
         entries = np.empty((n, 2), dtype=np.uint64)
-        entries[:, 0] = t_ns
         starts = np.array(row_starts, dtype=np.uint64)
-        for index, record_offset in zip(row_indices, rows.record_offsets, strict=True):
+        for k, (index, record_offset) in enumerate(zip(row_indices, rows.record_offsets, strict=True)):
+            entries[:, 0] = times[:, k]
             entries[:, 1] = starts + record_offset
             index.append(entries.copy())
-    added = len(times) - n + n * (len(rows.channel_ids) if n else 0)
+        loose_times.extend((int(times.min()), int(times.max())))
+    added = len(loose_times) - (2 if n else 0) + n * (len(rows.channel_ids) if n else 0)
     if not added:
         return
-    first, last = min(times), max(times)
+    first, last = min(loose_times), max(loose_times)
     if stats.message_count == 0 or first < stats.message_start_time:
         stats.message_start_time = first
     stats.message_end_time = max(last, stats.message_end_time)
@@ -172,7 +175,6 @@ def add_block(writer: McapWriter, loose: Sequence[Sequence[Record]], rows: Messa
         builder.message_start_time = first
     builder.message_end_time = max(last, builder.message_end_time)
     builder.num_messages += added
-    out.write(b''.join(parts))
     writer._Writer__maybe_finalize_chunk()
 
 
@@ -198,15 +200,20 @@ def _add_block_ok() -> bool:
         for cid in (1, 2, 3, 4):
             w.register_channel(f'/t{cid}', 'cdr', sid, {})
         if batched:
-            add_block(w, loose, rows, rows.build(datas, spans, [7, 8, 9], t_rows), t_rows)
+            times = np.repeat(np.array(t_rows, dtype=np.uint64)[:, None], len(lengths), axis=1)
+            times[:, 0] += 3                            # a message of the row at a time of its own
+            sequences = np.arange(7, 7 + len(lengths))[None] + np.arange(len(t_rows))[:, None]
+            parts = [datas[:, start:start + length] for start, length in spans]
+            add_block(w, loose, rows, rows.build(parts, sequences, times), times)
         else:
             for i, gap in enumerate(loose):
                 for cid, seq, t, data in gap:
                     w.add_message(cid, log_time=t, data=data, publish_time=t, sequence=seq)
                 if i < len(t_rows):
                     for k, (start, length) in enumerate(spans):
-                        w.add_message(k + 1, log_time=t_rows[i], data=datas[i, start:start + length].tobytes(),
-                                      publish_time=t_rows[i], sequence=7 + k + i)
+                        t = t_rows[i] + (3 if k == 0 else 0)
+                        w.add_message(k + 1, log_time=t, data=datas[i, start:start + length].tobytes(),
+                                      publish_time=t, sequence=7 + k + i)
         w.finish()
         files.append(buf.getvalue())
     return files[0] == files[1]

@@ -23,6 +23,7 @@ Layout (see docs/recording.md):
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import struct
@@ -170,6 +171,7 @@ class RunFile:
         self._rows: MessageRows | None = None
         self._row_names: list[str] = []
         self._row_spans: list[tuple[int, int]] = []
+        self._applied_rows: MessageRows | None = None      # rows led by the period's one applied command
         self._block: list[tuple[Any, int, np.ndarray | None]] = []
         self._gaps: list[list[Record]] = [[]]
         self._hydraulic = self.actuation == 'hydraulic'
@@ -203,9 +205,16 @@ class RunFile:
         if self._rows is None:
             self._write_snapshot(snap, t_ns)
             return
-        if self._applied or self._events or self._applied_valves:
+        applied = None
+        if (len(self._applied) == len(APPLIED_COMMAND_LABELS) and not self._gaps[-1] and not self._events
+                and not self._applied_valves and (self._applied_rows is not None or self._learn_applied_rows())):
+            # the period's one applied command: its message goes in the row, before the snapshot's
+            seq = self.counts[self._applied_topic]
+            self.counts[self._applied_topic] = seq + 1
+            applied, self._applied = (self._applied_t_ns, seq, self._applied), []
+        elif self._applied or self._events or self._applied_valves:
             self._write_batches()
-        self._block.append((snap, t_ns, numbers))
+        self._block.append((snap, t_ns, numbers, applied))
         self._gaps.append([])
         if self._hydraulic:
             self._write_extras(snap, t_ns)
@@ -342,21 +351,54 @@ class RunFile:
             self._rows = MessageRows([self._channels[name] for name in self._row_names],
                                      [length for _, length in self._row_spans])
 
+    def _learn_applied_rows(self) -> bool:
+        """Lay out rows led by a one-command applied-commands message, once its CDR head is known."""
+        head = self._rows_heads.get((APPLIED_COMMAND_LABELS, len(APPLIED_COMMAND_LABELS)))
+        if head is not None:
+            self._applied_rows = MessageRows(
+                [self._channels[self._applied_topic]] + self._rows.channel_ids,
+                [len(head) + 8 * len(APPLIED_COMMAND_LABELS)] + [length for _, length in self._row_spans])
+        return head is not None
+
     def _write_block(self) -> None:
         """Rows mode: write the block, its snapshots' rows (encoded at once) and the records between them."""
         if self._rows is None or not (self._block or any(self._gaps)):
             return
-        times = [t for _, t, _ in self._block]
-        rows = None
-        if self._block:
-            encoder = self._encoder
-            vecs = encoder.vectors([snap for snap, _, _ in self._block], [numbers for _, _, numbers in self._block])
-            cdr = encoder.encode_many(vecs, times)
-            rows = self._rows.build(cdr, self._row_spans, [self.counts[name] for name in self._row_names], times)
-            for name in self._row_names:
-                self.counts[name] += len(times)
-        add_block(self._writer, self._gaps, self._rows, rows, times)
+        block, gaps = self._block, self._gaps
         self._block, self._gaps = [], [[]]
+        if not block:
+            add_block(self._writer, gaps)
+            return
+        n, encoder = len(block), self._encoder
+        times = [t for _, t, _, _ in block]
+        cdr = encoder.encode_many(encoder.vectors([b[0] for b in block], [b[2] for b in block]), times)
+        parts = [cdr[:, start:start + length] for start, length in self._row_spans]
+        sequences = np.array([self.counts[name] for name in self._row_names])[None] + np.arange(n)[:, None]
+        for name in self._row_names:
+            self.counts[name] += n
+        stamps = np.repeat(np.array(times, dtype=np.uint64)[:, None], len(parts), axis=1)
+        # runs of rows without and with their period's applied command (_on_snapshot)
+        for folded, run in itertools.groupby(range(n), key=lambda i: block[i][3] is not None):
+            a = next(run)
+            b = a + 1 + sum(1 for _ in run)
+            loose = [*gaps[a:b], gaps[n] if b == n else []]
+            if not folded:
+                add_block(self._writer, loose, self._rows,
+                          self._rows.build([p[a:b] for p in parts], sequences[a:b], stamps[a:b]), stamps[a:b])
+                continue
+            applied = [block[i][3] for i in range(a, b)]
+            head = self._rows_heads[(APPLIED_COMMAND_LABELS, len(APPLIED_COMMAND_LABELS))]
+            data = np.empty((b - a, len(head) + 8 * len(APPLIED_COMMAND_LABELS)), dtype=np.uint8)
+            data[:, :len(head)] = np.frombuffer(head, dtype=np.uint8)
+            data[:, len(head):] = np.array([v for _, _, v in applied], dtype='<f8').view(np.uint8)
+            seqs = np.empty((b - a, len(parts) + 1), dtype=np.int64)
+            seqs[:, 0] = [seq for _, seq, _ in applied]
+            seqs[:, 1:] = sequences[a:b]
+            tms = np.empty((b - a, len(parts) + 1), dtype=np.uint64)
+            tms[:, 0] = [t for t, _, _ in applied]
+            tms[:, 1:] = stamps[a:b]
+            rows = self._applied_rows
+            add_block(self._writer, loose, rows, rows.build([data, *(p[a:b] for p in parts)], seqs, tms), tms)
 
     def _rows_cdr(self, labels: tuple[str, ...], values: list[float]) -> bytes:
         """CDR of a std_msgs/Float64MultiArray of rows of ``labels`` (``values`` row after row).
