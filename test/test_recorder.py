@@ -122,6 +122,45 @@ def recording(tmp_path_factory, model):
     return path, snaps, commands
 
 
+def _messages(path: Path) -> dict[str, list[tuple[int, int, bytes]]]:
+    """Every message of a file per topic, in file order: (log time, sequence, data)."""
+    with path.open('rb') as f:
+        reader = make_reader(f)
+        out: dict[str, list[tuple[int, int, bytes]]] = {}
+        for _, channel, m in reader.iter_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((m.log_time, m.sequence, bytes(m.data)))
+    return out
+
+
+def test_rows_write_what_mcap_writes_message_by_message(tmp_path, model):
+    """The writer's fast path (a wake-up's snapshots laid out at once, a period's one applied command in the
+    row) writes the same messages as mcap's own Writer fed one message at a time (lean_chunks=False)."""
+    snaps = make_snapshots(model, 40, seed=3)
+    ts = typestore()
+    f64 = ts.types['std_msgs/msg/Float64']
+    files = []
+    for lean in (False, True):
+        path = tmp_path / f'lean_{lean}.mcap'
+        with Recorder(path, model=model, lean_chunks=lean) as rec:
+            for i, s in enumerate(snaps):
+                t = round(s.time_s * 1e9)
+                if 10 <= i < 14:          # periods with a command received: its records sit between the rows
+                    rec.record_command('~/slew_torque', 'std_msgs/msg/Float64',
+                                       bytes(ts.serialize_cdr(f64(data=float(i)), 'std_msgs/msg/Float64')),
+                                       receive_time_ns=t - 1, effective_step=s.step, receive_wall_time_ns=i)
+                for k in range(1 + (i == 20)):                   # one applied command a period, two once
+                    rec.record_applied_command(s.step - 4 + k, float(i), s.cylinder_forces_n + k, time_ns=t - 2)
+                rec.write(t, s)
+                if i == 25:
+                    rec.flush()
+        files.append(_messages(path))
+    reference, rows = files
+    assert sorted(rows) == sorted(reference)
+    for topic in reference:
+        assert rows[topic] == reference[topic], topic
+    assert len(rows['/excavator_sim/recorder/applied_commands']) == 40     # one batch a period, as before
+
+
 STORES = [Stores.ROS2_KILTED, Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE]
 
 
