@@ -1,13 +1,15 @@
 """Record a run to one MCAP file that every ROS 2 tool opens, written off the physics path.
 
-The producer (the physics loop, the node) only enqueues; a background thread wakes every 0.1 s, converts,
-serializes and writes (:class:`~excavator_dynamics.recording.writer.RunFile`; the file's layout is
-described there and in docs/recording.md). Messages are serialized with rosbags' typestore
+The producer (the physics loop, the node) only enqueues; a background thread wakes once a flush period
+(``flush_period_s``, 0.5 s by default; at once for the first snapshot, to learn its encoding), writes
+everything queued and closes the chunk (:class:`~excavator_dynamics.recording.writer.RunFile`; the file's
+layout is described there and in docs/recording.md). Waking seldom is what keeps it cheap: on this machine
+kind a wake-up costs more than the work of a publication (cold caches), so a wake-up's snapshots are
+encoded and laid out as MCAP records at once. Messages are serialized with rosbags' typestore
 (``Stores.ROS2_KILTED``; after the first snapshot only the numbers are patched into rosbags' bytes, see
-:mod:`excavator_dynamics.recording.cdr`) and written with the ``mcap`` library. A chunk is closed and
-flushed to the OS at least every ``flush_period_s`` (0.5 s by default) of wall time, so a SIGKILLed writer
-leaves a file readable up to its last chunk: at most about 0.7 s (flush period plus two polls of the
-queue) is lost.
+:mod:`excavator_dynamics.recording.cdr`) and written with the ``mcap`` library. The chunk is handed to the
+OS at every wake-up, so a SIGKILLed writer leaves a file readable up to its last chunk: at most about one
+flush period (plus the time to write it) is lost.
 
 Failures never reach the producer: if writing fails (a full disk, a lost device), the writer thread
 reports the error once (``on_error``, default: the ``logging`` module at ERROR), stops recording,
@@ -182,13 +184,13 @@ class Recorder:
             when a model is given; pass ``''`` for none).
         info: the run information (:func:`run_info`), stored as the ``excavator_dynamics`` metadata.
         node_name, namespace: used to resolve the topic names as the node does.
-        flush_period_s: the longest wall time a written message waits in an open chunk (bounds the loss
-            on SIGKILL).
+        flush_period_s: the writer's period: the longest wall time a queued message waits before its chunk
+            is handed to the OS (bounds the loss on SIGKILL).
         chunk_size_bytes: a chunk is also closed when it grows beyond this.
         compression: ``'lz4'`` (default: the cheapest in CPU here), ``'zstd'`` (about 10 % smaller) or ``'none'``.
         tf: write ``/tf`` for each snapshot (needs a robot description: its joints give the tree).
-        lean_chunks: build chunks with a faster equivalent of mcap's ChunkBuilder (used only if it writes
-            identical bytes with the installed mcap).
+        lean_chunks: build chunks with a faster equivalent of mcap's ChunkBuilder and lay out a wake-up's
+            snapshots as records at once (used only if it writes identical bytes with the installed mcap).
         on_error: called once, on the writer thread, with the :class:`RecorderError` when writing fails
             (default: logged at ERROR with the ``logging`` module).
         published: the encoder of the node's published topics (``StatePublication.encoder``): :meth:`write`
@@ -396,9 +398,10 @@ class Recorder:
             _LOG.exception('recorder on_error callback failed')
 
     def _run(self) -> None:
-        """Writer thread: wake every ``poll_period_s``, write everything queued, close a chunk when due.
+        """Writer thread: wake once a flush period, write everything queued, close the chunk.
 
-        Polling (rather than waking on every item) keeps the producer's enqueue free of thread switches.
+        Waking on a period (rather than on every item) keeps the producer's enqueue free of thread switches
+        and pays a wake-up's cost once for a flush period's publications.
         Any failure ends the recording (:meth:`_fail`), never the producer.
         """
         cpu0 = time.thread_time()

@@ -81,6 +81,9 @@ APPLIED_VALVE_COMMAND_LABELS = ('step', 'slew_spool', 'boom_spool', 'arm_spool',
 ROSBAG2_VERSION = 8
 """rosbag2 metadata version declared in the file: QoS enums as integers (Humble and Jazzy both play it)."""
 
+_BLOCK_ROWS = 32
+"""Snapshots laid out at once at most (keeps a block's arrays small enough to stay in the cache)."""
+
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
 """Chunk compressions by name."""
 
@@ -218,6 +221,8 @@ class RunFile:
         self._gaps.append([])
         if self._hydraulic:
             self._write_extras(snap, t_ns)
+        if len(self._block) >= _BLOCK_ROWS:
+            self._write_block()
 
     def _on_applied(self, item: tuple[Any, ...]) -> None:
         _, self._applied_t_ns, values = item
