@@ -255,13 +255,12 @@ class Recorder:
     def record_snapshot(self, snapshot: Any) -> None:
         """Queue a Snapshot (immutable, not copied): all published topics and ``/tf``, stamped
         ``round(snapshot.time_s * 1e9)``; :meth:`write` takes the node's exact stamp instead."""
-        self._put_snapshot((_SNAPSHOT, snapshot, None, None))
+        self._put((_SNAPSHOT, snapshot, None, None))
 
     def write(self, time_ns: int, snapshot: Any) -> None:
         """The node's recorder hook: queue ``snapshot`` published at ``time_ns`` (sim time, ns)."""
         last = None if self._published is None else self._published.last_vector
-        self._put_snapshot((_SNAPSHOT, snapshot, int(time_ns),
-                            last[1] if last is not None and last[0] is snapshot else None))
+        self._put((_SNAPSHOT, snapshot, int(time_ns), last[1] if last is not None and last[0] is snapshot else None))
 
     def record_applied_command(self, step: int, slew_torque_nm: float,
                                cylinder_forces_n: Sequence[float] | np.ndarray, *,
@@ -376,12 +375,9 @@ class Recorder:
             raise RecorderError(f'recorder for {self.path} is closed')
         if self._error is None:          # after a failure the producer's calls are ignored
             self._queue.append(item)
-
-    def _put_snapshot(self, item: tuple[Any, ...]) -> None:
-        self._put(item)
-        if self._first_snapshot:     # the writer learns the snapshots' encoding at once, not a flush period on
-            self._first_snapshot = False
-            self._wake.set()
+            if self._first_snapshot and item[0] == _SNAPSHOT:   # the writer learns its encoding at once
+                self._first_snapshot = False
+                self._wake.set()
 
     def _fail(self, exc: BaseException) -> None:
         """Stop recording after a failed write: report once, keep the error, close what can be closed."""

@@ -42,8 +42,9 @@ class NodeRecording:
 
     def on_applied(self, step: int, slew_torque_nm: float, cylinder_forces_n: Any) -> None:
         """The command policy's hook: the forces handed to the Simulator at ``step`` (physics thread)."""
-        if self.record_applied is not None:
-            self.record_applied(step, slew_torque_nm, cylinder_forces_n, time_ns=self._node.sim_time_ns)
+        record = self.record_applied
+        if record is not None:
+            record(step, slew_torque_nm, cylinder_forces_n, time_ns=self._node.core.time_ns())
 
     def on_valves_applied(self, step: int, spools: Any) -> None:
         """The command policy's hook: the spool positions handed to the Simulator at ``step``."""
