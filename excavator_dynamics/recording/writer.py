@@ -50,7 +50,8 @@ if TYPE_CHECKING:
 __all__ = [
     'APPLIED_COMMANDS_MSGTYPE', 'APPLIED_COMMANDS_TOPIC', 'APPLIED_COMMAND_LABELS', 'APPLIED_VALVE_COMMANDS_TOPIC',
     'APPLIED_VALVE_COMMAND_LABELS', 'COMMAND_EVENTS_MSGTYPE',
-    'COMMAND_EVENTS_TOPIC', 'COMPRESSIONS', 'FORMAT_VERSION', 'RUN_INFO_NAME', 'Item', 'RunFile', 'rosbags_qos',
+    'COMMAND_EVENTS_TOPIC', 'COMPRESSIONS', 'FORMAT_VERSION', 'RUN_INFO_NAME', 'Item', 'RunFile', 'SnapshotBlock',
+    'rosbags_qos',
 ]
 
 FORMAT_VERSION = 1
@@ -113,6 +114,72 @@ def rosbags_qos(topic: Topic) -> Qos:
     )
 
 
+class SnapshotBlock:
+    """Rows mode of a :class:`RunFile`: snapshots gathered (at most a wake-up's), with the records that come
+    between them, written as rows of MCAP message records encoded and laid out at once (:class:`MessageRows`).
+
+    Args:
+        encoder: the snapshot encoder, every topic encoded by patching (its :attr:`~SnapshotEncoder.spans`).
+        names, channel_ids: the resolved topic and channel of each of its spans.
+    """
+
+    def __init__(self, encoder: SnapshotEncoder, names: list[str], channel_ids: list[int]) -> None:
+        self.encoder, self.names = encoder, names
+        self.spans = [(start, length) for _, start, length in encoder.spans]
+        self.rows = MessageRows(channel_ids, [length for _, length in self.spans])
+        self.led: MessageRows | None = None
+        """Rows led by a period's one applied command (:meth:`lead_with`)."""
+        self._head = b''
+        self.entries: list[tuple[Any, int, np.ndarray | None, tuple[int, int, list[float]] | None]] = []
+        """``(snapshot, log time, its numbers or None, (time, sequence, values) of its applied command or None)``."""
+        self.gaps: list[list[Record]] = [[]]
+        """The records before each snapshot's row, then those after the last."""
+
+    def lead_with(self, channel_id: int, head: bytes) -> None:
+        """Rows may lead with a one-row applied-commands message: ``head`` and then its numbers."""
+        self._head = head
+        self.led = MessageRows([channel_id, *self.rows.channel_ids],
+                               [len(head) + 8 * len(APPLIED_COMMAND_LABELS)] + [n for _, n in self.spans])
+
+    def write(self, writer: McapWriter, counts: dict[str, int]) -> None:
+        """Write the rows and the records between them to the open chunk; start a new block."""
+        entries, gaps = self.entries, self.gaps
+        self.entries, self.gaps = [], [[]]
+        if not entries:
+            if any(gaps):
+                add_block(writer, gaps)
+            return
+        n, encoder = len(entries), self.encoder
+        times = [t for _, t, _, _ in entries]
+        cdr = encoder.encode_many(encoder.vectors([e[0] for e in entries], [e[2] for e in entries]), times)
+        parts = [cdr[:, start:start + length] for start, length in self.spans]
+        sequences = np.array([counts[name] for name in self.names])[None] + np.arange(n)[:, None]
+        for name in self.names:
+            counts[name] += n
+        stamps = np.repeat(np.array(times, dtype=np.uint64)[:, None], len(parts), axis=1)
+        # runs of rows without and with their period's applied command
+        for led, run in itertools.groupby(range(n), key=lambda i: entries[i][3] is not None):
+            a = next(run)
+            b = a + 1 + sum(1 for _ in run)
+            loose = [*gaps[a:b], gaps[n] if b == n else []]
+            if not led:
+                add_block(writer, loose, self.rows,
+                          self.rows.build([p[a:b] for p in parts], sequences[a:b], stamps[a:b]), stamps[a:b])
+                continue
+            applied = [entries[i][3] for i in range(a, b)]
+            head = self._head
+            data = np.empty((b - a, len(head) + 8 * len(APPLIED_COMMAND_LABELS)), dtype=np.uint8)
+            data[:, :len(head)] = np.frombuffer(head, dtype=np.uint8)
+            data[:, len(head):] = np.array([v for _, _, v in applied], dtype='<f8').view(np.uint8)
+            seqs = np.empty((b - a, len(parts) + 1), dtype=np.int64)
+            seqs[:, 0] = [seq for _, seq, _ in applied]
+            seqs[:, 1:] = sequences[a:b]
+            tms = np.empty((b - a, len(parts) + 1), dtype=np.uint64)
+            tms[:, 0] = [t for t, _, _ in applied]
+            tms[:, 1:] = stamps[a:b]
+            add_block(writer, loose, self.led, self.led.build([data, *(p[a:b] for p in parts)], seqs, tms), tms)
+
+
 class RunFile:
     """One MCAP file of a run: its channels, metadata and the records the work items become.
 
@@ -171,12 +238,7 @@ class RunFile:
         self._description_pending = bool(robot_description)
         # rows mode (lean chunks, every snapshot topic encoded by patching): the snapshots of a wake-up are
         # written as one block of rows, the other records between them (see write)
-        self._rows: MessageRows | None = None
-        self._row_names: list[str] = []
-        self._row_spans: list[tuple[int, int]] = []
-        self._applied_rows: MessageRows | None = None      # rows led by the period's one applied command
-        self._block: list[tuple[Any, int, np.ndarray | None]] = []
-        self._gaps: list[list[Record]] = [[]]
+        self._rows: SnapshotBlock | None = None
         self._hydraulic = self.actuation == 'hydraulic'
         self._handlers: dict[int, Callable[[tuple[Any, ...]], None]] = {
             Item.SNAPSHOT: self._on_snapshot, Item.APPLIED: self._on_applied, Item.RAW: self._on_raw,
@@ -208,21 +270,28 @@ class RunFile:
         if self._rows is None:
             self._write_snapshot(snap, t_ns)
             return
-        applied = None
-        if (len(self._applied) == len(APPLIED_COMMAND_LABELS) and not self._gaps[-1] and not self._events
-                and not self._applied_valves and (self._applied_rows is not None or self._learn_applied_rows())):
+        rows, applied = self._rows, None
+        if (len(self._applied) == len(APPLIED_COMMAND_LABELS) and not rows.gaps[-1] and not self._events
+                and not self._applied_valves and (rows.led is not None or self._lead_rows())):
             # the period's one applied command: its message goes in the row, before the snapshot's
             seq = self.counts[self._applied_topic]
             self.counts[self._applied_topic] = seq + 1
             applied, self._applied = (self._applied_t_ns, seq, self._applied), []
         elif self._applied or self._events or self._applied_valves:
             self._write_batches()
-        self._block.append((snap, t_ns, numbers, applied))
-        self._gaps.append([])
+        rows.entries.append((snap, t_ns, numbers, applied))
+        rows.gaps.append([])
         if self._hydraulic:
             self._write_extras(snap, t_ns)
-        if len(self._block) >= _BLOCK_ROWS:
+        if len(rows.entries) >= _BLOCK_ROWS:
             self._write_block()
+
+    def _lead_rows(self) -> bool:
+        """Let rows lead with a one-command applied-commands message, once its CDR head is known."""
+        head = self._rows_heads.get((APPLIED_COMMAND_LABELS, len(APPLIED_COMMAND_LABELS)))
+        if head is not None:
+            self._rows.lead_with(self._channels[self._applied_topic], head)
+        return head is not None
 
     def _on_applied(self, item: tuple[Any, ...]) -> None:
         _, self._applied_t_ns, values = item
@@ -324,7 +393,7 @@ class RunFile:
     def _add(self, name: str, msgtype: str, t_ns: int, data: bytes) -> None:
         """Write a message: in rows mode a record between the block's rows, else to the open chunk now."""
         if self._rows is not None:
-            self._gaps[-1].append(self._record(name, msgtype, t_ns, data))
+            self._rows.gaps[-1].append(self._record(name, msgtype, t_ns, data))
             return
         if self._description_pending:
             self._description_pending = False
@@ -350,60 +419,13 @@ class RunFile:
         if self._hydraulic:
             self._write_extras(snap, t_ns)
         if self._lean and self._encoder.complete:
-            spans = self._encoder.spans
-            self._row_names = [self._key_names[key][0] for key, _, _ in spans]
-            self._row_spans = [(start, length) for _, start, length in spans]
-            self._rows = MessageRows([self._channels[name] for name in self._row_names],
-                                     [length for _, length in self._row_spans])
-
-    def _learn_applied_rows(self) -> bool:
-        """Lay out rows led by a one-command applied-commands message, once its CDR head is known."""
-        head = self._rows_heads.get((APPLIED_COMMAND_LABELS, len(APPLIED_COMMAND_LABELS)))
-        if head is not None:
-            self._applied_rows = MessageRows(
-                [self._channels[self._applied_topic]] + self._rows.channel_ids,
-                [len(head) + 8 * len(APPLIED_COMMAND_LABELS)] + [length for _, length in self._row_spans])
-        return head is not None
+            names = [self._key_names[key][0] for key, _, _ in self._encoder.spans]
+            self._rows = SnapshotBlock(self._encoder, names, [self._channels[name] for name in names])
 
     def _write_block(self) -> None:
-        """Rows mode: write the block, its snapshots' rows (encoded at once) and the records between them."""
-        if self._rows is None or not (self._block or any(self._gaps)):
-            return
-        block, gaps = self._block, self._gaps
-        self._block, self._gaps = [], [[]]
-        if not block:
-            add_block(self._writer, gaps)
-            return
-        n, encoder = len(block), self._encoder
-        times = [t for _, t, _, _ in block]
-        cdr = encoder.encode_many(encoder.vectors([b[0] for b in block], [b[2] for b in block]), times)
-        parts = [cdr[:, start:start + length] for start, length in self._row_spans]
-        sequences = np.array([self.counts[name] for name in self._row_names])[None] + np.arange(n)[:, None]
-        for name in self._row_names:
-            self.counts[name] += n
-        stamps = np.repeat(np.array(times, dtype=np.uint64)[:, None], len(parts), axis=1)
-        # runs of rows without and with their period's applied command (_on_snapshot)
-        for folded, run in itertools.groupby(range(n), key=lambda i: block[i][3] is not None):
-            a = next(run)
-            b = a + 1 + sum(1 for _ in run)
-            loose = [*gaps[a:b], gaps[n] if b == n else []]
-            if not folded:
-                add_block(self._writer, loose, self._rows,
-                          self._rows.build([p[a:b] for p in parts], sequences[a:b], stamps[a:b]), stamps[a:b])
-                continue
-            applied = [block[i][3] for i in range(a, b)]
-            head = self._rows_heads[(APPLIED_COMMAND_LABELS, len(APPLIED_COMMAND_LABELS))]
-            data = np.empty((b - a, len(head) + 8 * len(APPLIED_COMMAND_LABELS)), dtype=np.uint8)
-            data[:, :len(head)] = np.frombuffer(head, dtype=np.uint8)
-            data[:, len(head):] = np.array([v for _, _, v in applied], dtype='<f8').view(np.uint8)
-            seqs = np.empty((b - a, len(parts) + 1), dtype=np.int64)
-            seqs[:, 0] = [seq for _, seq, _ in applied]
-            seqs[:, 1:] = sequences[a:b]
-            tms = np.empty((b - a, len(parts) + 1), dtype=np.uint64)
-            tms[:, 0] = [t for t, _, _ in applied]
-            tms[:, 1:] = stamps[a:b]
-            rows = self._applied_rows
-            add_block(self._writer, loose, rows, rows.build([data, *(p[a:b] for p in parts)], seqs, tms), tms)
+        """Rows mode: write the block of snapshots gathered so far and the records between them."""
+        if self._rows is not None:
+            self._rows.write(self._writer, self.counts)
 
     def _rows_cdr(self, labels: tuple[str, ...], values: list[float]) -> bytes:
         """CDR of a std_msgs/Float64MultiArray of rows of ``labels`` (``values`` row after row).
