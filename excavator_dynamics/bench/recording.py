@@ -99,7 +99,9 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
     machine loaded alike; starting and finishing a file (and the writer's last flush) fall outside the
     measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
     the slices of each), ``node_overhead_fraction``, ``node_overhead_median`` (of the pairs' overheads),
-    ``publish_rate_hz_with`` (what the node kept up with while recording) and the settings.
+    ``publish_rate_hz_with`` (what the node kept up with while recording), ``node_writer_us_per_publication``
+    (the recorder's writer thread over each recording's life, start and finish included: the part of the
+    cost that the machine's noise does not blur) and the settings.
     """
     from ..ros.node import freeze_gc
 
@@ -107,15 +109,20 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
     node, executor, spinner, context = _node_in_process(
         domain_id, _node_overrides(foundation, soil_resistance, 1000.0, 250.0))
 
+    writer: list[tuple[float, int]] = []      # per recording: its writer thread's CPU, the publications
+
     def measured(record: bool) -> tuple[float, float, int]:
+        start = node.publish_count
         if record:
             node.start_recording(str(tmp / 'node.mcap'))
+            recorder = node.recording.recorder
         time.sleep(0.3)
         n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
         time.sleep(slice_s)
         n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
         if record:
             node.stop_recording()
+            writer.append((recorder.writer_cpu_s, node.publish_count - start))
         return cpu1 - cpu0, wall1 - wall0, n1 - n0
 
     try:
@@ -123,6 +130,7 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
         freeze_gc()
         node.start_physics()
         measured(True)                      # the recorder's first start (imports, its encoder learning)
+        writer.clear()
         runs = [(measured(False), measured(True)) for _ in range(pairs)]
     finally:
         _close_node(node, executor, spinner, context)
@@ -132,6 +140,7 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
             'node_overhead_fraction': share[True] / share[False] - 1.0,
             'node_overhead_median': float(np.median(pair_overheads)),
             'publish_rate_hz_with': sum(r[1][2] for r in runs) / sum(r[1][1] for r in runs),
+            'node_writer_us_per_publication': sum(c for c, _ in writer) / sum(n for _, n in writer) * 1e6,
             'node_slice_s': slice_s, 'node_pairs': pairs, 'foundation': foundation,
             'soil_resistance': soil_resistance}
 
@@ -147,7 +156,8 @@ def format_recording_bench(result: Mapping[str, float]) -> str:
                      f'{result["node_cpu_share_without"]:.3f} -> {result["node_cpu_share_with"]:.3f} cores, '
                      f'+{100 * result["node_overhead_fraction"]:.1f} % (median of the pairs '
                      f'{100 * result["node_overhead_median"]:+.1f} %; target <= 10 %), '
-                     f'{result["publish_rate_hz_with"]:.1f} Hz published while recording')
+                     f'{result["publish_rate_hz_with"]:.1f} Hz published while recording; the writer thread '
+                     f'{result["node_writer_us_per_publication"]:.0f} us CPU a publication')
     if 'overhead_fraction' in result:
         lines.append(f'recording (1 kHz physics, 250 Hz publication): CPU +{100 * result["overhead_fraction"]:.1f} % '
                      f'of the ROS-free loop ({result["recorder_cpu_us_per_publication"]:.0f} us per publication, '
