@@ -100,8 +100,8 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
     measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
     the slices of each), ``node_overhead_fraction``, ``node_overhead_median`` (of the pairs' overheads),
     ``publish_rate_hz_with`` (what the node kept up with while recording), ``node_writer_us_per_publication``
-    (the recorder's writer thread over each recording's life, start and finish included: the part of the
-    cost that the machine's noise does not blur) and the settings.
+    (the recorder's writer thread in the slices: the part of the cost that the machine's noise does not
+    blur) and the settings.
     """
     from ..ros.node import freeze_gc
 
@@ -109,20 +109,21 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
     node, executor, spinner, context = _node_in_process(
         domain_id, _node_overrides(foundation, soil_resistance, 1000.0, 250.0))
 
-    writer: list[tuple[float, int]] = []      # per recording: its writer thread's CPU, the publications
+    writer: list[tuple[float, int]] = []      # per recording slice: its writer thread's CPU, the publications
 
     def measured(record: bool) -> tuple[float, float, int]:
-        start = node.publish_count
+        recorder = None
         if record:
             node.start_recording(str(tmp / 'node.mcap'))
             recorder = node.recording.recorder
         time.sleep(0.3)
         n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
+        w0 = recorder.writer_cpu_s if recorder is not None else 0.0
         time.sleep(slice_s)
         n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
-        if record:
+        if recorder is not None:
+            writer.append((recorder.writer_cpu_s - w0, n1 - n0))
             node.stop_recording()
-            writer.append((recorder.writer_cpu_s, node.publish_count - start))
         return cpu1 - cpu0, wall1 - wall0, n1 - n0
 
     try:

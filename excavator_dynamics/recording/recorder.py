@@ -240,8 +240,7 @@ class Recorder:
         self._queue: collections.deque[Any] = collections.deque()   # append and popleft are thread-safe
         self._wake = threading.Event()
         self._first_snapshot = True
-        self.writer_cpu_s = 0.0
-        """CPU time the writer thread used (s), set when it ends (:meth:`close`)."""
+        self._writer_cpu_s: float | None = None      # set when the writer thread ends
         self._error: RecorderError | None = None
         self._closed = False
         self._close_lock = threading.Lock()
@@ -339,6 +338,16 @@ class Recorder:
         return len(self._queue)
 
     @property
+    def writer_cpu_s(self) -> float:
+        """CPU time the writer thread has used (s): so far while it runs, all of it once it ended (:meth:`close`)."""
+        if self._writer_cpu_s is None:
+            try:
+                return time.clock_gettime(time.pthread_getcpuclockid(self._thread.ident))
+            except (OSError, AttributeError):  # it ended meanwhile, or no per-thread clock here
+                pass
+        return self._writer_cpu_s or 0.0
+
+    @property
     def closed(self) -> bool:
         return self._closed
 
@@ -408,7 +417,7 @@ class Recorder:
         except BaseException as exc:  # noqa: BLE001 (reported through on_error and Recorder.error)
             self._fail(exc)
         finally:
-            self.writer_cpu_s = time.thread_time() - cpu0
+            self._writer_cpu_s = time.thread_time() - cpu0
 
     def _write_until_stopped(self) -> None:
         take = self._queue.popleft
