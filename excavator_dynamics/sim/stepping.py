@@ -40,6 +40,8 @@ class SteppedSimulation:
             raise ValueError(f'SteppedSimulation: divergence_policy {divergence_policy!r} is not one of '
                              f'{", ".join(DIVERGENCE_POLICIES)}')
         self.sim, self.policy, self.rate_hz = sim, policy, rate_hz
+        # ns per step = 1e9 / rate_hz as two ints: an exact stamp without Fraction's Python properties
+        self._ns_num, self._ns_den = 1_000_000_000 * rate_hz.denominator, rate_hz.numerator
         self.steps_per_publish = steps_per_publish
         self.terrain_steps = terrain_steps
         self.speed_limit = speed_limit
@@ -57,8 +59,9 @@ class SteppedSimulation:
 
     def time_ns(self, steps: int | None = None) -> int:
         """The stamp of ``steps`` (default: now), whole nanoseconds of sim time."""
-        steps = self.total_steps if steps is None else steps
-        return steps * 1_000_000_000 * self.rate_hz.denominator // self.rate_hz.numerator
+        if steps is None:
+            steps = self.step_offset + self.sim.step_count
+        return steps * self._ns_num // self._ns_den
 
     def steps(self, n: int, batch: int) -> int:
         """``n`` physics steps in batches that end on multiples of ``batch``; returns the steps done (fewer
