@@ -4,7 +4,8 @@
 sentinel values, the byte offset of every float64 and (u)int32 of one message shape; it decodes many
 messages at once with numpy (the bag tools) and patches numbers into a template (the recorder).
 :class:`SnapshotEncoder` turns a Snapshot into the CDR bytes of every topic the node publishes and ``/tf``:
-rosbags serializes the first snapshot's messages, later ones only patch their numbers in.
+rosbags serializes the first snapshot's messages, later ones only patch their numbers in, scattered from the
+Simulator's outputs array (:data:`~excavator_dynamics.sim.simulator.SNAPSHOT_NUMBERS`) with one index map.
 """
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from excavator_dynamics.recording.fields import SNAPSHOT_VECTOR
 from excavator_dynamics.recording.messages import NS_PER_S, MessageFactory, TfChain
+from excavator_dynamics.sim.simulator import SNAPSHOT_NUMBERS
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -138,25 +139,31 @@ class SnapshotEncoder:
 
     Every topic's patched bytes are checked against rosbags' own serialization of the first snapshot; a
     topic that does not match (or whose layout cannot be learned) is serialized by rosbags every time.
+    A snapshot's value vector is its :data:`SNAPSHOT_NUMBERS`: a Simulator's snapshot's outputs array itself
+    (no copy), another snapshot's fields gathered. :meth:`encode` patches one buffer of its own in place:
+    one encoder per thread.
     """
 
     def __init__(self, ts: Typestore, factory: MessageFactory, chain: TfChain | None) -> None:
         self.ts, self.factory, self.chain = ts, factory, chain
         self.fast: dict[str, tuple[CdrLayout, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.learned = False
-        # SNAPSHOT_VECTOR ends with its two scalars, payload_mass_kg and cutting_depth_m (see _parts)
-        self._fields = operator.attrgetter(*(f for f, _ in SNAPSHOT_VECTOR))
-        self._width = sum(n for _, n in SNAPSHOT_VECTOR)
+        # SNAPSHOT_NUMBERS ends with its two scalars, cutting_depth_m and payload_mass_kg (see _parts)
+        self._fields = operator.attrgetter(*(f for f, _ in SNAPSHOT_NUMBERS))
+        self._width = sum(n for _, n in SNAPSHOT_NUMBERS)
         self._keys = list(factory.SNAPSHOT_KEYS) + (['tf'] if chain is not None else [])
-        start = dict(zip((f for f, _ in SNAPSHOT_VECTOR),
-                         np.cumsum([0] + [n for _, n in SNAPSHOT_VECTOR]).tolist(), strict=False))
+        start = dict(zip((f for f, _ in SNAPSHOT_NUMBERS),
+                         np.cumsum([0] + [n for _, n in SNAPSHOT_NUMBERS]).tolist(), strict=False))
         self._tf_inputs = [slice(start[f], start[f] + n) for f, n in
                            (('joint_positions_rad', 4), ('base_position_m', 3), ('base_orientation_xyzw', 4))]
         # all fast topics' templates in one buffer, each placed so that its CDR body is 8-byte aligned
         self._big = b''
         self.spans: list[tuple[str, int, int]] = []
         """``(topic key, start, length)`` of each fast topic's CDR in a row of :meth:`encode_many`."""
-        self._f8_dst = self._f8_src = self._int_dst = self._int_src = np.zeros(0, dtype=np.int64)
+        self._f8_dst = self._f8_src = self._sec_dst = self._nsec_dst = np.zeros(0, dtype=np.int64)
+        self._buf = bytearray()       # encode's buffer (the templates, patched in place) and its views
+        self._buf_f8 = self._buf_u4 = np.zeros(0)
+        self._view = memoryview(self._buf)
         self.last_vector: tuple[Any, np.ndarray] | None = None
         """The last snapshot :meth:`encode` took and its value vector (without /tf): a recorder of the
         snapshots a node publishes takes them from here instead of gathering them again."""
@@ -167,19 +174,26 @@ class SnapshotEncoder:
         return self.learned and len(self.fast) == len(self._keys)
 
     def _parts(self, snap: Any) -> tuple[Any, ...]:
-        """The :data:`SNAPSHOT_VECTOR` fields of a snapshot, the two scalars last as one pair."""
+        """The :data:`SNAPSHOT_NUMBERS` fields of a snapshot, the two scalars last as one pair."""
         values = self._fields(snap)
         return (*values[:-2], values[-2:])
 
+    def _numbers(self, snap: Any) -> np.ndarray:
+        """The :data:`SNAPSHOT_NUMBERS` of a snapshot: a Simulator's outputs array (the ``.base`` of its
+        first and last array fields), else its fields gathered."""
+        base = getattr(snap.joint_positions_rad, 'base', None)
+        if base is not None and base.shape == (self._width,) and snap.tip_force_bucket_n.base is base:
+            return base
+        return np.concatenate(self._parts(snap), dtype=float)
+
     def vectors(self, snaps: Sequence[Any], numbers: Sequence[np.ndarray | None] | None = None) -> np.ndarray:
-        """(n, ·) value vectors of ``snaps``: the :data:`SNAPSHOT_VECTOR` numbers, then (with a chain) the
+        """(n, ·) value vectors of ``snaps``: the :data:`SNAPSHOT_NUMBERS`, then (with a chain) the
         rows of ``/tf`` (:meth:`TfChain.values`), flattened. ``numbers``: the first part of each, if known
         already (another encoder's :attr:`last_vector` of the same snapshot; None where not)."""
         if numbers is not None and all(v is not None for v in numbers):
             vecs = np.array(numbers, dtype=float)
         else:
-            parts = self._parts
-            vecs = np.concatenate([p for snap in snaps for p in parts(snap)], dtype=float)
+            vecs = np.concatenate([self._numbers(snap) for snap in snaps], dtype=float)
         if vecs.size != len(snaps) * self._width:
             raise ValueError(f'snapshots of {vecs.size / len(snaps):g} numbers, expected {self._width}')
         vecs = vecs.reshape(len(snaps), -1)
@@ -190,7 +204,7 @@ class SnapshotEncoder:
 
     def vector(self, snap: Any) -> np.ndarray:
         """The value vector of one snapshot (:meth:`vectors`)."""
-        return np.concatenate(self._parts(snap), dtype=float) if self.chain is None else self.vectors([snap])[0]
+        return self._numbers(snap) if self.chain is None else self.vectors([snap])[0]
 
     def messages(self, snap: Any, t_ns: int, vec: np.ndarray) -> dict[str, Any]:
         msgs = self.factory.snapshot(snap, t_ns)
@@ -200,13 +214,13 @@ class SnapshotEncoder:
 
     def _learn(self, snap: Any, t_ns: int, vec: np.ndarray, msgtypes: Mapping[str, str]) -> None:
         self.learned = True
-        sizes = [n for _, n in SNAPSHOT_VECTOR]
-        if len(np.concatenate([np.ravel(getattr(snap, f)) for f, _ in SNAPSHOT_VECTOR])) != sum(sizes):
+        sizes = [n for _, n in SNAPSHOT_NUMBERS]
+        if len(np.concatenate([np.ravel(getattr(snap, f)) for f, _ in SNAPSHOT_NUMBERS])) != sum(sizes):
             return                              # other joint counts: rosbags every time
         rng = np.random.default_rng(0xC0FFEE)
         probe_vec = rng.uniform(3.0e5, 4.0e5, len(vec))
         fields, i = {}, 0
-        for name, n in SNAPSHOT_VECTOR:
+        for name, n in SNAPSHOT_NUMBERS:
             fields[name] = probe_vec[i:i + n].copy() if n > 1 else float(probe_vec[i])
             i += n
         probe = SimpleNamespace(**fields, time_s=0.0)
@@ -255,7 +269,11 @@ class SnapshotEncoder:
         self._big = bytes(big)
         if self.spans:
             self._f8_dst, self._f8_src = np.concatenate(f8_dst), np.concatenate(f8_src)
-            self._int_dst, self._int_src = np.concatenate(int_dst), np.concatenate(int_src)
+            int_dst, int_src = np.concatenate(int_dst), np.concatenate(int_src)
+            self._sec_dst, self._nsec_dst = int_dst[int_src == 0], int_dst[int_src == 1]
+            self._buf = bytearray(self._big)
+            self._buf_f8, self._buf_u4 = np.frombuffer(self._buf, dtype='<f8'), np.frombuffer(self._buf, dtype='<u4')
+            self._view = memoryview(self._buf)
 
     @staticmethod
     def _patch(entry: tuple[CdrLayout, np.ndarray, np.ndarray, np.ndarray, np.ndarray], vec: np.ndarray,
@@ -270,8 +288,10 @@ class SnapshotEncoder:
         Only after the first :meth:`encode`."""
         rows = np.tile(np.frombuffer(self._big, dtype=np.uint8), (len(vecs), 1))
         rows.view('<f8')[:, self._f8_dst] = vecs[:, self._f8_src]
-        stamps = np.array([divmod(t, NS_PER_S) for t in t_ns], dtype=np.uint32)
-        rows.view('<u4')[:, self._int_dst] = stamps[:, self._int_src]
+        sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), NS_PER_S)
+        u4 = rows.view('<u4')
+        u4[:, self._sec_dst] = sec.astype(np.uint32)[:, None]
+        u4[:, self._nsec_dst] = nsec.astype(np.uint32)[:, None]
         return rows
 
     def encode(self, snap: Any, t_ns: int, msgtypes: Mapping[str, str]) -> list[tuple[str, bytes]]:
@@ -281,12 +301,12 @@ class SnapshotEncoder:
         if not self.learned:
             self._learn(snap, t_ns, vec, msgtypes)
         out: list[tuple[str, bytes]] = []
-        if self.spans:
-            buf = bytearray(self._big)
-            np.frombuffer(buf, dtype='<f8')[self._f8_dst] = vec[self._f8_src]
-            np.frombuffer(buf, dtype='<u4')[self._int_dst] = np.array(divmod(t_ns, NS_PER_S),
-                                                                      dtype=np.uint32)[self._int_src]
-            view = memoryview(buf)
+        if self.spans:            # every patched slot is written each time: the buffer holds this snapshot's
+            self._buf_f8[self._f8_dst] = vec[self._f8_src]
+            sec, nsec = divmod(t_ns, NS_PER_S)
+            self._buf_u4[self._sec_dst] = sec
+            self._buf_u4[self._nsec_dst] = nsec
+            view = self._view
             out = [(key, bytes(view[start:start + length])) for key, start, length in self.spans]
         if len(out) < len(self._keys):
             slow = self.messages(snap, t_ns, vec)

@@ -93,7 +93,7 @@ COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none'
 class Item(IntEnum):
     """Kinds of work item the recorder queues (the first element of each item tuple)."""
 
-    SNAPSHOT = 0    # (SNAPSHOT, snapshot, time_ns or None, its SNAPSHOT_VECTOR numbers or None)
+    SNAPSHOT = 0    # (SNAPSHOT, snapshot, time_ns or None, its SNAPSHOT_NUMBERS or None)
     RAW = 1         # (RAW, topic name, msgtype, time_ns, cdr bytes, command event or None)
     MSG = 2         # (MSG, topic name, msgtype, time_ns, rosbags message or ('terrain', points, frame))
     APPLIED = 3     # (APPLIED, time_ns, (step, slew, boom, arm, bucket))

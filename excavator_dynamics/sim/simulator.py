@@ -75,6 +75,9 @@ OUTPUT_FIELDS: tuple[tuple[str, int], ...] = (
 _OUTPUT_ENDS = np.cumsum([n for _, n in OUTPUT_FIELDS]).tolist()
 _OUTPUT_SLICES = tuple(slice(end - n, end) for (_, n), end in zip(OUTPUT_FIELDS, _OUTPUT_ENDS))
 _OUTPUT_SIZE = _OUTPUT_ENDS[-1]
+#: The numbers of a Snapshot in the order of its outputs array (the ``.base`` of its array fields, which
+#: :meth:`Simulator.snapshot` fills): OUTPUT_FIELDS, then the two scalars (float copies of the last two).
+SNAPSHOT_NUMBERS: tuple[tuple[str, int], ...] = OUTPUT_FIELDS + (('cutting_depth_m', 1), ('payload_mass_kg', 1))
 
 
 @k.njit(cache=True, inline='always')
@@ -294,13 +297,17 @@ class Simulator:
     # -- outputs --------------------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
         """A copy of the current outputs, in REP 103 frames (the state's in one compiled call)."""
-        values = np.empty(_OUTPUT_SIZE)
+        values = np.empty(_OUTPUT_SIZE + 2)         # SNAPSHOT_NUMBERS
         _outputs_kernel(self.model.bound_parameters, self.q, self.qd, self._actuators, self._tip_force, values)
         soil = self.soil
+        if soil is not None:
+            values[_OUTPUT_SIZE] = soil.cutting_depth_m
+            values[_OUTPUT_SIZE + 1] = soil.payload_mass_kg
+        else:
+            values[_OUTPUT_SIZE:] = 0.0
+        depth, payload = values[_OUTPUT_SIZE:].tolist()
         return Snapshot(self.step_count * self.dt_s, self.step_count, *[values[at] for at in _OUTPUT_SLICES],
-                        float(soil.cutting_depth_m) if soil is not None else 0.0,
-                        float(soil.payload_mass_kg) if soil is not None else 0.0,
-                        **(self._hydraulic_outputs() if self.hydraulics is not None else {}))
+                        depth, payload, **(self._hydraulic_outputs() if self.hydraulics is not None else {}))
 
     def _hydraulic_outputs(self) -> dict[str, object]:
         h = self.hydraulics
