@@ -38,13 +38,14 @@ class NodeRecording:
         """
         self.recorder = recorder
         self.record_applied = getattr(recorder, 'record_applied_command', None)
+        self._time_ns = self._node.core.time_ns       # bound once: on_applied runs every batch
         self._node.inbox.record_command = getattr(recorder, 'record_command', None)
 
     def on_applied(self, step: int, slew_torque_nm: float, cylinder_forces_n: Any) -> None:
         """The command policy's hook: the forces handed to the Simulator at ``step`` (physics thread)."""
         record = self.record_applied
         if record is not None:
-            record(step, slew_torque_nm, cylinder_forces_n, time_ns=self._node.core.time_ns())
+            record(step, slew_torque_nm, cylinder_forces_n, time_ns=self._time_ns())
 
     def on_valves_applied(self, step: int, spools: Any) -> None:
         """The command policy's hook: the spool positions handed to the Simulator at ``step``."""
