@@ -515,3 +515,32 @@ def test_sigterm_leaves_a_finished_file(tmp_path):
     assert counts['/joint_states'] == counts['/tf'] > 50
     # everything queued was written (the signal may land between the write and its print)
     assert end_ns in (last_enqueued_ns, last_enqueued_ns + 4_000_000)
+
+
+def test_the_encoder_scatters_a_simulator_snapshots_outputs_into_rosbags_cdr(model):
+    """A Simulator snapshot's value vector is its outputs array itself (no copy, SNAPSHOT_NUMBERS); every
+    later snapshot's CDR of every topic equals rosbags' own serialization of its messages, and equals what
+    the encoder gives for the same numbers gathered field by field (a snapshot not made by a Simulator)."""
+    from excavator_dynamics.recording.cdr import SnapshotEncoder
+    from excavator_dynamics.recording.messages import MessageFactory
+    from excavator_dynamics.soil import load_soil
+
+    ts = typestore()
+    factory = MessageFactory(ts, tuple(model.joint_names), ('boom', 'arm', 'bucket'))
+    msgtypes = {key: tp.BY_KEY[key].msgtype for key in factory.SNAPSHOT_KEYS}
+    encoder = SnapshotEncoder(ts, factory, None)
+    sim = Simulator(model, rate_hz=1000.0, soil=load_soil(model))
+    hold_slew, hold_cyl = sim.holding_command()
+    rng = np.random.default_rng(7)
+    for i in range(12):
+        sim.command(slew_torque_nm=hold_slew + rng.normal(0, 2e3), cylinder_forces_n=hold_cyl * rng.uniform(0.8, 1.2, 3))
+        sim.step(4)
+        snap, t_ns = sim.snapshot(), 4_000_000 * (i + 1) + 1_999_999_999 * i
+        encoded = dict(encoder.encode(snap, t_ns, msgtypes))
+        assert encoder.complete and encoder.last_vector[1] is snap.joint_positions_rad.base
+        assert encoder.last_vector[1].tolist()[-2:] == [snap.cutting_depth_m, snap.payload_mass_kg]
+        msgs = factory.snapshot(snap, t_ns)
+        assert encoded == {key: bytes(ts.serialize_cdr(msgs[key], msgtypes[key])) for key in msgs}
+        gathered = Snapshot(**{**snap.__dict__, 'joint_positions_rad': snap.joint_positions_rad.copy()})
+        assert dict(encoder.encode(gathered, t_ns, msgtypes)) == encoded
+        assert encoder.last_vector[1].base is None

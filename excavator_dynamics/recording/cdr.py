@@ -301,7 +301,7 @@ class SnapshotEncoder:
         if not self.learned:
             self._learn(snap, t_ns, vec, msgtypes)
         out: list[tuple[str, bytes]] = []
-        if self.spans:            # every patched slot is written each time: the buffer holds this snapshot's
+        if self.spans:            # every patched slot is rewritten each time: the buffer holds this snapshot only
             self._buf_f8[self._f8_dst] = vec[self._f8_src]
             sec, nsec = divmod(t_ns, NS_PER_S)
             self._buf_u4[self._sec_dst] = sec
