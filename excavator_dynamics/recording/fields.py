@@ -1,8 +1,7 @@
 """The one map between the Simulator's :class:`~excavator_dynamics.sim.simulator.Snapshot` and a recording.
 
-The recorder packs a Snapshot's numbers in the order of :data:`SIGNALS` (its value vector,
-:data:`SNAPSHOT_VECTOR`); ``bag.load`` gives them back as the :class:`~excavator_dynamics.recording.load.Recording`
-attributes named here, and ``bag.replay`` compares a re-run's Snapshot with them field by field.
+The recorder writes a Snapshot's numbers as the messages of :data:`SIGNALS`; ``bag.load`` gives them back
+as the :class:`~excavator_dynamics.recording.load.Recording` attributes named here, and ``bag.replay`` compares a re-run's Snapshot with them field by field.
 """
 from __future__ import annotations
 
@@ -38,15 +37,13 @@ SIGNALS: tuple[Signal, ...] = (
 
 #: A hydraulic run's signals besides (``~/cylinder_pressures``, ``~/pump_pressure``, ``~/pump_flow``): the
 #: circuit's state (pressures; the pump flow is a function of them and the spools), so a replay reproduces
-#: them exactly. Not in the snapshot vector: the recorder writes their messages of its own.
+#: them exactly. Not in the snapshot's numbers: the recorder writes their messages of its own.
 HYDRAULIC_SIGNALS: tuple[Signal, ...] = (
     Signal('cylinder_pressures_pa', 'chamber_pressures_pa', 8, True),
     Signal('pump_pressure_pa', 'pump_pressure_pa', 1, True),
     Signal('pump_flow_m3_s', 'pump_flow_m3_s', 1, True),
 )
 
-#: Snapshot fields in the order of the recorder's value vector, with their lengths.
-SNAPSHOT_VECTOR: tuple[tuple[str, int], ...] = tuple((s.snapshot, s.size) for s in SIGNALS)
 #: Signals that are functions of the state alone (replay reproduces them exactly); a hydraulic run's besides.
 STATE_SIGNALS: tuple[str, ...] = tuple(s.recording for s in SIGNALS if s.state)
 HYDRAULIC_STATE_SIGNALS: tuple[str, ...] = tuple(s.recording for s in HYDRAULIC_SIGNALS if s.state)

@@ -38,7 +38,6 @@ import numpy as np
 from excavator_dynamics.conventions import CYLINDER_NAMES, JOINT_NAMES
 from excavator_dynamics.recording import topics as topics_mod
 from excavator_dynamics.recording.cdr import CdrLayout, SnapshotEncoder
-from excavator_dynamics.recording.fields import SNAPSHOT_VECTOR
 from excavator_dynamics.recording.messages import (
     MessageFactory,
     TfChain,
@@ -72,7 +71,6 @@ __all__ = [
     'COMMAND_EVENTS_TOPIC',
     'FORMAT_VERSION',
     'RUN_INFO_NAME',
-    'SNAPSHOT_VECTOR',
     'CdrLayout',
     'Recorder',
     'RecorderError',
