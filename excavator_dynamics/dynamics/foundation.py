@@ -39,26 +39,28 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
             energy += 0.5 * lin_k[i] * q[i] * q[i]
         return energy
     w0, w1, w2 = _mv(e_mat, qd[3], qd[4], qd[5])      # omega_0^(0), eq. (35)
+    # a point r of frame 0 moves at qd[0:3] + A_{-1,0} (omega x r) = qd[0:3] + B r in the world, B = A_{-1,0} ~omega
+    b00, b01, b02 = rot0[0, 1] * w2 - rot0[0, 2] * w1, rot0[0, 2] * w0 - rot0[0, 0] * w2, rot0[0, 0] * w1 - rot0[0, 1] * w0
+    b10, b11, b12 = rot0[1, 1] * w2 - rot0[1, 2] * w1, rot0[1, 2] * w0 - rot0[1, 0] * w2, rot0[1, 0] * w1 - rot0[1, 1] * w0
+    b20, b21, b22 = rot0[2, 1] * w2 - rot0[2, 2] * w1, rot0[2, 2] * w0 - rot0[2, 0] * w2, rot0[2, 0] * w1 - rot0[2, 1] * w0
+    a20, a21, a22 = rot0[2, 0], rot0[2, 1], rot0[2, 2]
     mu = grip[0]
     v_s = grip[1]
-    s0, s1, s2 = 0.0, 0.0, 0.0
-    m0, m1, m2 = 0.0, 0.0, 0.0
+    rest = 1e-9 * v_s
+    s0, s1, s2 = 0.0, 0.0, 0.0                         # sum of the points' world forces f
+    f00, f01, f02, f10, f11, f12, f20, f21, f22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0   # sum of f r^T
     for k in range(contact_pts.shape[0]):
         r0, r1, r2 = contact_pts[k, 0], contact_pts[k, 1], contact_pts[k, 2]
-        z = q[2] + rot0[2, 0] * r0 + rot0[2, 1] * r1 + rot0[2, 2] * r2
-        sink = ground_z - z
+        sink = ground_z - (q[2] + a20 * r0 + a21 * r1 + a22 * r2)
         if sink <= 0.0:
             continue
-        c0, c1, c2 = _c3(w0, w1, w2, r0, r1, r2)
-        vx = qd[0] + rot0[0, 0] * c0 + rot0[0, 1] * c1 + rot0[0, 2] * c2   # the point's world velocity
-        vy = qd[1] + rot0[1, 0] * c0 + rot0[1, 1] * c1 + rot0[1, 2] * c2
-        vz = qd[2] + rot0[2, 0] * c0 + rot0[2, 1] * c1 + rot0[2, 2] * c2
-        fz = contact_k[k] * sink - contact_c[k] * vz
-        if fz < 0.0:
-            fz = 0.0
+        vx = qd[0] + b00 * r0 + b01 * r1 + b02 * r2   # the point's world velocity
+        vy = qd[1] + b10 * r0 + b11 * r1 + b12 * r2
+        vz = qd[2] + b20 * r0 + b21 * r1 + b22 * r2
+        fz = max(0.0, contact_k[k] * sink - contact_c[k] * vz)
         energy += 0.5 * contact_k[k] * sink * sink
         speed = math.sqrt(vx * vx + vy * vy)
-        if speed > 1e-9 * v_s:                         # tanh(|v| / v_s) / |v|, its limit 1 / v_s at rest
+        if speed > rest:                               # tanh(|v| / v_s) / |v|, its limit 1 / v_s at rest
             g = mu * fz * math.tanh(speed / v_s) / speed
         else:
             g = mu * fz / v_s
@@ -67,11 +69,22 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
         s0 += fx
         s1 += fy
         s2 += fz
-        a0, a1, a2 = _mtv(rot0, fx, fy, fz)            # the point's force in frame 0
-        x0, x1, x2 = _c3(r0, r1, r2, a0, a1, a2)
-        m0 += x0                                       # its moment about C0, frame 0
-        m1 += x1
-        m2 += x2
+        f00 += fx * r0
+        f01 += fx * r1
+        f02 += fx * r2
+        f10 += fy * r0
+        f11 += fy * r1
+        f12 += fy * r2
+        f20 += fz * r0
+        f21 += fz * r1
+        f22 += fz * r2
+    # the moment about C0 in frame 0: sum r x (A^T f) = the axial vector of the skew part of A^T sum f r^T
+    g00, g01, g02 = _mtv(rot0, f00, f10, f20)          # columns of A^T F
+    g10, g11, g12 = _mtv(rot0, f01, f11, f21)
+    g20, g21, g22 = _mtv(rot0, f02, f12, f22)
+    m0 = g12 - g21
+    m1 = g20 - g02
+    m2 = g01 - g10
     g3, g4, g5 = _mtv(e_mat, m0, m1, m2)
     gen[0] += s0
     gen[1] += s1

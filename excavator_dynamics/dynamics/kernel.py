@@ -81,6 +81,7 @@ def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
     the views of :func:`_kin_views` (see :func:`kinematics` for what they hold)."""
     n = q.shape[0]
     j0 = n - 4
+    tr = 0 if mode == RIGID else 3
     rot, arot, r_o, r_c, omega, jw, jv, eps_b, acc_b = _kin_views(ws, n)
     for r in range(3):
         r_o[0, r] = 0.0
@@ -122,7 +123,11 @@ def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
         o2 += qdi * e2
         omega[i, 0], omega[i, 1], omega[i, 2] = o0, o1, o2
         ncol = j0 + i
-        for kk in range(ncol):                         # eqs. (10), (11): d/dqd of (4), (6)
+        for kk in range(tr):                           # the chassis translations: jw = 0, jv = A_{-1,i}^T e_kk
+            jv[i, 0, kk], jv[i, 1, kk], jv[i, 2, kk] = _mtv(a, jv[i - 1, 0, kk], jv[i - 1, 1, kk], jv[i - 1, 2, kk])
+            for r in range(3):
+                jw[i, r, kk] = 0.0
+        for kk in range(tr, ncol):                     # eqs. (10), (11): d/dqd of (4), (6)
             pw0, pw1, pw2 = jw[i - 1, 0, kk], jw[i - 1, 1, kk], jw[i - 1, 2, kk]
             nw0, nw1, nw2 = _mtv(a, pw0, pw1, pw2)
             if kk == ncol - 1:
@@ -304,17 +309,28 @@ def _terms_into(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
         if velocity_terms:
             f[kk] = 0.0
     first = 0 if mode != RIGID else 1
+    # the chassis translations x, y, z (columns 0..2, deformable): jw_p = 0 and jv_p = A_{-1,p}^T e there, so
+    # their block of M is the total mass times I and their rows are sum_p m_p A_{-1,p} jv_p (world frame)
+    tr = 0 if mode == RIGID else 3
     for p in range(first, 5):
         ip = inertia[p]
         ncol = 6 if p == 0 else j0 + p                 # body p moves with chi and q1..qp only (V0: chi)
-        for kk in range(ncol):
+        for kk in range(tr, ncol):
             iw[0, kk], iw[1, kk], iw[2, kk] = _mv(ip, jw[p, 0, kk], jw[p, 1, kk], jw[p, 2, kk])
         mp = mass[p]
-        for kk in range(ncol):                         # eq. (9), the qdd terms: M
+        for kk in range(tr, ncol):                     # eq. (9), the qdd terms: M
             for ll in range(kk, ncol):
                 v = mp * (jv[p, 0, kk] * jv[p, 0, ll] + jv[p, 1, kk] * jv[p, 1, ll] + jv[p, 2, kk] * jv[p, 2, ll])
                 v += jw[p, 0, kk] * iw[0, ll] + jw[p, 1, kk] * iw[1, ll] + jw[p, 2, kk] * iw[2, ll]
                 m_mat[kk, ll] += v
+        for kk in range(tr):
+            m_mat[kk, kk] += mp
+        if tr > 0 and p > 0:                           # V0's rotations do not move C0
+            for ll in range(3, ncol):
+                u0, u1, u2 = _mv(rot[p], jv[p, 0, ll], jv[p, 1, ll], jv[p, 2, ll])
+                m_mat[0, ll] += mp * u0
+                m_mat[1, ll] += mp * u1
+                m_mat[2, ll] += mp * u2
         if not velocity_terms:
             continue
         w0, w1, w2 = omega[p, 0], omega[p, 1], omega[p, 2]
