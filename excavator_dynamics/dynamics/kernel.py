@@ -79,9 +79,18 @@ def _bare(mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, b
 def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation, into
     the views of :func:`_kin_views` (see :func:`kinematics` for what they hold)."""
-    n = q.shape[0]
+    if q.shape[0] == 10:
+        _kinematics_n(10, q, qd, ell, ell_c, axes, ws)
+    else:
+        _kinematics_n(4, q, qd, ell, ell_c, axes, ws)
+
+
+@njit(cache=_CACHE, inline='always')
+def _kinematics_n(n, q, qd, ell, ell_c, axes, ws):
+    """:func:`_kinematics_into` for n (4: rigid, 10: deformable foundation) coordinates, inlined where n is
+    a constant, so that the compiler knows every loop's length and every view's strides."""
     j0 = n - 4
-    tr = 0 if mode == RIGID else 3
+    tr = 0 if j0 == 0 else 3
     rot, arot, r_o, r_c, omega, jw, jv, eps_b, acc_b = _kin_views(ws, n)
     for r in range(3):
         r_o[0, r] = 0.0
@@ -92,7 +101,7 @@ def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
         for c in range(n):
             jw[0, r, c] = 0.0
             jv[0, r, c] = 0.0
-    if mode == RIGID:
+    if j0 == 0:
         for r in range(3):
             for c in range(3):
                 rot[0, r, c] = 1.0 if r == c else 0.0
@@ -298,20 +307,36 @@ def _terms_into(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
     f_p = Q_g (13), (39) + soil foundation forces (39) + the cylinder end stops, minus the
     velocity-product part of the generalized inertia forces (9), (40).
     """
-    n = q.shape[0]
+    if q.shape[0] == 10:
+        _terms_n(10, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
+                 stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, m_mat, f, jk,
+                 ds, velocity_terms)
+    else:
+        _terms_n(4, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
+                 stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, m_mat, f, jk,
+                 ds, velocity_terms)
+
+
+@njit(cache=_CACHE, inline='always')
+def _terms_n(n, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+             anchors, links, branch, stop_q, stop_k, stop_c,
+             contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c,
+             ws, m_mat, f, jk, ds, velocity_terms):
+    """:func:`_terms_into` for n coordinates, inlined where n is a constant (see :func:`_kinematics_n`)."""
     j0 = n - 4
-    _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
+    _kinematics_n(n, q, qd, ell, ell_c, axes, ws)
     rot, arot, r_o, r_c, omega, jw, jv, eps_b, acc_b = _kin_views(ws, n)
+    m_mat, f, jk = window(m_mat, 0, (n, n)), window(f, 0, (n,)), window(jk, 0, (3, n))
     iw = window(ws, 165 + 30 * n, (3, n))
     for kk in range(n):
         for ll in range(n):
             m_mat[kk, ll] = 0.0
         if velocity_terms:
             f[kk] = 0.0
-    first = 0 if mode != RIGID else 1
+    first = 0 if j0 > 0 else 1
     # the chassis translations x, y, z (columns 0..2, deformable): jw_p = 0 and jv_p = A_{-1,p}^T e there, so
     # their block of M is the total mass times I and their rows are sum_p m_p A_{-1,p} jv_p (world frame)
-    tr = 0 if mode == RIGID else 3
+    tr = 0 if j0 == 0 else 3
     for p in range(first, 5):
         ip = inertia[p]
         ncol = 6 if p == 0 else j0 + p                 # body p moves with chi and q1..qp only (V0: chi)
@@ -378,15 +403,30 @@ def dynamics_terms(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
 def _cholesky_solve_into(a, b, l, x):
     """Solve a x = b for a small symmetric positive definite a (the mass matrix); l (n, n) scratch."""
     n = b.shape[0]
-    for i in range(n):
-        for j in range(i + 1):
+    if n == 10:
+        _cholesky_n(10, a, b, l, x)
+    elif n == 4:
+        _cholesky_n(4, a, b, l, x)
+    else:
+        _cholesky_n(n, a, b, l, x)
+
+
+@njit(cache=_CACHE, inline='always')
+def _cholesky_n(n, a, b, l, x):
+    """:func:`_cholesky_solve_into` for a constant n: a = L L^T column by column (the rows of a column are
+    independent), L's diagonal kept as its reciprocal, then the two triangular solves into x."""
+    a, b, l, x = window(a, 0, (n, n)), window(b, 0, (n,)), window(l, 0, (n, n)), window(x, 0, (n,))
+    for j in range(n):
+        acc = a[j, j]
+        for k in range(j):
+            acc -= l[j, k] * l[j, k]
+        d = math.sqrt(acc)
+        l[j, j] = d
+        for i in range(j + 1, n):
             acc = a[i, j]
             for k in range(j):
                 acc -= l[i, k] * l[j, k]
-            if i == j:
-                l[i, i] = math.sqrt(acc)
-            else:
-                l[i, j] = acc / l[j, j]
+            l[i, j] = acc / d
     for i in range(n):                                 # forward, then back substitution, in x
         acc = b[i]
         for k in range(i):
