@@ -35,9 +35,12 @@ _NO_FORCE = np.zeros(3)
 _NO_FORCE.setflags(write=False)
 
 
+_ARRAY = np.ndarray
+
+
 def _vec(x: np.ndarray) -> np.ndarray:
     """x as an array for the compiled entries: an ndarray as it is (they take any layout), else float64."""
-    return x if type(x) is np.ndarray else np.asarray(x, dtype=float)
+    return x if type(x) is _ARRAY else np.asarray(x, dtype=float)
 
 
 class Energy(NamedTuple):
@@ -229,9 +232,11 @@ class ExcavatorModel:
             tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`steps` fixed RK4 steps of dt_s from (q, qd), actuators (slew torque, cylinder forces) and the tip
         force held; one compiled call. Returns the new (q, qd)."""
+        if not (type(q) is _ARRAY and type(qd) is _ARRAY and type(actuators) is _ARRAY
+                and type(tip_force_n) is _ARRAY):       # one test, not four calls: this runs every step
+            q, qd, actuators, tip_force_n = _vec(q), _vec(qd), _vec(actuators), _vec(tip_force_n)
         q_out, qd_out = np.empty(self.dof), np.empty(self.dof)
-        kb.rk4(self._bound, _vec(q), _vec(qd), float(dt_s), int(steps), _vec(actuators), _vec(tip_force_n),
-               q_out, qd_out)
+        kb.rk4(self._bound, q, qd, float(dt_s), int(steps), actuators, tip_force_n, q_out, qd_out)
         return q_out, qd_out
 
     def generalized_actuator_forces(self, q: np.ndarray, slew_torque_nm: float,
