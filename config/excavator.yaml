@@ -76,8 +76,10 @@ foundation:
     soil: medium_dense_sand     # a preset below; subgrade_modulus_n_m3 or friction_coefficient given here
                                 # override the preset's
     damping_n_s_m3: 1.0e5       # Kelvin-Voigt c_s per unit area; vertical mode damping ratio ~0.15
-    grip_regularisation_m_s: 0.02   # v_s of the tracks' friction mu N tanh(|v| / v_s): under a steady
-                                # sideways load F < mu N the tracks creep at v_s atanh(F / mu N); its slope at
+    grip_regularisation_m_s: 0.02   # v_s of the tracks' friction mu N s(|v| / (2 v_s)), s(u) = 2u - u^2 below
+                                # u = 1 and 1 beyond (IPC's C1 friction mollifier, Li et al., ACM Trans. Graph.
+                                # 39(4), 2020): exactly mu N once sliding faster than 2 v_s; under a steady sideways
+                                # load F < mu N the tracks creep at 2 v_s (1 - sqrt(1 - F / mu N)); its slope at
                                 # rest, mu N / v_s, must keep the 1 kHz RK4 step stable: the chassis alone turns
                                 # in yaw (the slew joint is free), sum mu N r^2 dt / (v_s I_zz0) ~ 0.75 < 2.8
     track_length_m: 3.7         # two tracks of 3.7 x 0.6 m under a 20 t machine (a class value)

@@ -140,17 +140,18 @@ def test_settling_decays_at_the_beds_damping_ratio(tmp_path):
 
 def test_grip_is_coulomb_friction_on_each_points_normal_load(deformable):
     """The tracks' grip acts at the contact points in contact only, within mu times each point's normal load
-    (mu N itself once sliding fast), against the point's horizontal velocity: it only ever dissipates."""
+    (mu N itself once sliding faster than 2 v_s), against the point's horizontal velocity: it only ever
+    dissipates. Below 2 v_s it follows the documented mollifier mu N (2u - u^2), u = |v| / (2 v_s)."""
     m = deformable
     f = m.params.foundation
     mu, v_s = f.grip
     q0 = m.state_from_joints()
-    sliding = 0
-    for _ in range(20):
+    sliding = creeping = 0
+    for trial in range(40):
         q = q0.copy()
         q[3:6] += RNG.normal(scale=[0.003, 0.003, 0.05])
         qd = np.zeros(10)
-        qd[:6] = RNG.normal(scale=[1.0, 1.0, 0.05, 0.05, 0.05, 0.3])
+        qd[:6] = RNG.normal(scale=[1.0, 1.0, 0.05, 0.05, 0.05, 0.3]) * (1.0 if trial % 2 else 0.02)
         rot0 = k.bryant(q[3:6])
         e_mat = k.bryant_rate_matrix(q[3:6], qd[3:6])[0]
         for one, r in enumerate(f.contact_points_m):   # one point at a time: its own normal and grip force
@@ -162,13 +163,18 @@ def test_grip_is_coulomb_friction_on_each_points_normal_load(deformable):
             grip = gen[0:2]
             assert np.hypot(*grip) <= mu * gen[2] * (1 + 1e-12)
             assert grip @ velocity[:2] <= 0.0
-            if np.hypot(*velocity[:2]) > 20 * v_s and gen[2] > 0.0:
-                sliding += 1
-                assert np.hypot(*grip) == pytest.approx(mu * gen[2], rel=1e-12)
-                np.testing.assert_allclose(grip / np.hypot(*grip), -velocity[:2] / np.hypot(*velocity[:2]), atol=1e-12)
+            u = np.hypot(*velocity[:2]) / (2 * v_s)
+            if gen[2] > 0.0:
+                sliding += u > 10
+                creeping += u < 1
+                share = 2 * u - u * u if u < 1 else 1.0
+                assert np.hypot(*grip) == pytest.approx(mu * gen[2] * share, rel=1e-12)
+                if u > 1e-6:
+                    np.testing.assert_allclose(grip / np.hypot(*grip), -velocity[:2] / np.hypot(*velocity[:2]),
+                                               atol=1e-12)
             if q[2] + (rot0 @ r)[2] > f.ground_height_m:
                 assert not gen.any()                    # a lifted point exerts nothing
-    assert sliding > 0
+    assert sliding > 0 and creeping > 0
 
 
 def _rigid_tipping_payload_kg(model, joints, axis, edge_m):

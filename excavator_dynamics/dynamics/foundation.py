@@ -26,8 +26,10 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
     WINKLER: a compression-only Kelvin-Voigt bed at quadrature points of the track footprints: point k is in
     contact while its sink w_k = ground_z - z_k > 0, with the normal force N_k = max(0, k_k w_k - c_k wd_k)
     (Pi = 1/2 sum k_k w_k^2). The grip (the tracks' traction) acts at the same points, only in contact:
-    Coulomb friction on the normal load, regularised, -mu N_k tanh(|v_k| / v_s) v_k / |v_k| on the point's
-    horizontal velocity v_k; it only ever dissipates. grip = [mu, v_s (m/s)].
+    Coulomb friction on the normal load, regularised, -mu N_k s(|v_k| / (2 v_s)) v_k / |v_k| on the point's
+    horizontal velocity v_k, with IPC's C1 friction mollifier s(u) = 2u - u^2 below u = 1 and 1 beyond (Li et
+    al., Incremental Potential Contact, ACM Trans. Graph. 39(4), 2020): the slope mu N_k / v_s at rest,
+    exactly mu N_k once sliding faster than 2 v_s; it only ever dissipates. grip = [mu, v_s (m/s)].
     LINEAR: Pi = 1/2 chi^T K chi, D = 1/2 chid^T C chid.
     """
     energy = 0.0
@@ -45,8 +47,7 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
     b20, b21, b22 = rot0[2, 1] * w2 - rot0[2, 2] * w1, rot0[2, 2] * w0 - rot0[2, 0] * w2, rot0[2, 0] * w1 - rot0[2, 1] * w0
     a20, a21, a22 = rot0[2, 0], rot0[2, 1], rot0[2, 2]
     mu = grip[0]
-    v_s = grip[1]
-    rest = 1e-9 * v_s
+    to_u = 0.5 / grip[1]                               # u = |v| / (2 v_s)
     s0, s1, s2 = 0.0, 0.0, 0.0                         # sum of the points' world forces f
     f00, f01, f02, f10, f11, f12, f20, f21, f22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0   # sum of f r^T
     for k in range(contact_pts.shape[0]):
@@ -60,10 +61,10 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
         fz = max(0.0, contact_k[k] * sink - contact_c[k] * vz)
         energy += 0.5 * contact_k[k] * sink * sink
         speed = math.sqrt(vx * vx + vy * vy)
-        if speed > rest:                               # tanh(|v| / v_s) / |v|, its limit 1 / v_s at rest
-            g = mu * fz * math.tanh(speed / v_s) / speed
+        if speed * to_u < 1.0:                         # mu N s(u) / |v|, s(u) / |v| = (2 - u) / (2 v_s)
+            g = mu * fz * (2.0 - speed * to_u) * to_u
         else:
-            g = mu * fz / v_s
+            g = mu * fz / speed
         fx = -g * vx
         fy = -g * vy
         s0 += fx
