@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from .foundation import LINEAR, RIGID, WINKLER, _soil_foundation_into, soil_foundation_forces  # noqa: F401
-from .rotations import (_bryant_into, _bryant_rate_into, _c3, _mtv, _mv, _rodrigues_into, bryant,  # noqa: F401
+from .rotations import (_bryant_of_into, _bryant_rate_of_into, _c3, _mtv, _mv, _rodrigues_into, bryant,  # noqa: F401
                         bryant_rate_matrix, njit, quaternion_xyzw, rodrigues)
 from .views import keep_alive, unowned, window
 
@@ -106,9 +106,10 @@ def _kinematics_n(n, q, qd, ell, ell_c, axes, ws):
             for c in range(3):
                 rot[0, r, c] = 1.0 if r == c else 0.0
     else:
-        _bryant_into(q[3], q[4], q[5], rot[0])
+        c2, s2, c3, s3 = math.cos(q[4]), math.sin(q[4]), math.cos(q[5]), math.sin(q[5])
+        _bryant_of_into(math.cos(q[3]), math.sin(q[3]), c2, s2, c3, s3, rot[0])
         e_mat = arot[0]
-        _bryant_rate_into(q[3:6], qd[3:6], e_mat, eps_b[0])   # eq. (36), the part without phidd
+        _bryant_rate_of_into(c2, s2, c3, s3, qd[3:6], e_mat, eps_b[0])   # eq. (36), the part without phidd
         for r in range(3):
             r_o[0, r] = q[r]
             r_c[0, r] = q[r]
@@ -136,18 +137,16 @@ def _kinematics_n(n, q, qd, ell, ell_c, axes, ws):
             jv[i, 0, kk], jv[i, 1, kk], jv[i, 2, kk] = _mtv(a, jv[i - 1, 0, kk], jv[i - 1, 1, kk], jv[i - 1, 2, kk])
             for r in range(3):
                 jw[i, r, kk] = 0.0
-        for kk in range(tr, ncol):                     # eqs. (10), (11): d/dqd of (4), (6)
+        for kk in range(tr, ncol - 1):                 # eqs. (10), (11): d/dqd of (4), (6)
             pw0, pw1, pw2 = jw[i - 1, 0, kk], jw[i - 1, 1, kk], jw[i - 1, 2, kk]
             nw0, nw1, nw2 = _mtv(a, pw0, pw1, pw2)
-            if kk == ncol - 1:
-                nw0 += e0
-                nw1 += e1
-                nw2 += e2
             jw[i, 0, kk], jw[i, 1, kk], jw[i, 2, kk] = nw0, nw1, nw2
             x0, x1, x2 = _c3(pw0, pw1, pw2, d0, d1, d2)
             v0, v1, v2 = _mtv(a, jv[i - 1, 0, kk] + x0, jv[i - 1, 1, kk] + x1, jv[i - 1, 2, kk] + x2)
             y0, y1, y2 = _c3(nw0, nw1, nw2, c0, c1, c2)
             jv[i, 0, kk], jv[i, 1, kk], jv[i, 2, kk] = v0 + y0, v1 + y1, v2 + y2
+        jw[i, 0, ncol - 1], jw[i, 1, ncol - 1], jw[i, 2, ncol - 1] = e0, e1, e2   # body i-1 does not move with q_i
+        jv[i, 0, ncol - 1], jv[i, 1, ncol - 1], jv[i, 2, ncol - 1] = _c3(e0, e1, e2, c0, c1, c2)
         for kk in range(ncol, n):
             for r in range(3):
                 jw[i, r, kk] = 0.0

@@ -68,9 +68,13 @@ def rodrigues(e, angle):
 @njit(cache=_CACHE, inline='always')
 def _bryant_into(phi0, phi1, phi2, a):
     """eq. (34): A_{-1,0} for the Bryant angles (phi1, phi2, phi3), no small-angle linearisation, into a."""
-    c1, s1 = math.cos(phi0), math.sin(phi0)
-    c2, s2 = math.cos(phi1), math.sin(phi1)
-    c3, s3 = math.cos(phi2), math.sin(phi2)
+    _bryant_of_into(math.cos(phi0), math.sin(phi0), math.cos(phi1), math.sin(phi1), math.cos(phi2),
+                    math.sin(phi2), a)
+
+
+@njit(cache=_CACHE, inline='always')
+def _bryant_of_into(c1, s1, c2, s2, c3, s3, a):
+    """:func:`_bryant_into` from the angles' cosines and sines."""
     a[0, 0] = c2 * c3
     a[0, 1] = -c2 * s3
     a[0, 2] = s2
@@ -94,8 +98,13 @@ def bryant(phi):
 def _bryant_rate_into(phi, phid, e, edot_phid):
     """E(phi) with omega_0^(0) = E phid (from eq. (35)) into e, and dE/dt phid, the velocity-product part
     of (36), into edot_phid."""
-    c2, s2 = math.cos(phi[1]), math.sin(phi[1])
-    c3, s3 = math.cos(phi[2]), math.sin(phi[2])
+    _bryant_rate_of_into(math.cos(phi[1]), math.sin(phi[1]), math.cos(phi[2]), math.sin(phi[2]), phid, e,
+                         edot_phid)
+
+
+@njit(cache=_CACHE, inline='always')
+def _bryant_rate_of_into(c2, s2, c3, s3, phid, e, edot_phid):
+    """:func:`_bryant_rate_into` from the cosines and sines of phi2 and phi3."""
     e[0, 0] = c2 * c3
     e[0, 1] = s3
     e[0, 2] = 0.0
