@@ -17,7 +17,7 @@ LINEAR = 2
 _CACHE = True
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline='always')
 def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, contact_c, ground_z, grip, lin_k,
                           lin_c, gen):
     """Generalized soil forces -dPi/dchi - dD/dchid of eq. (39), added to gen (n,); returns the soil's

@@ -229,7 +229,7 @@ def four_bar(q4, anchors, links, branch, ell3, e4):
     return a6, a6d, sin_t
 
 
-@njit(cache=_CACHE)
+@njit(cache=_CACHE, inline='always')
 def _cylinders_into(anchors, links, branch, ell, axes, arot, s, ds, a6):
     """Cylinder lengths s_12, s_34, s_56 (eqs. (20)-(22)) into s and ds/dq_{i+1} for the joint each one
     drives into ds, from the joint rotations arot[i] = A^r_i; a6 (2, 3) scratch. Returns the four-bar's sine.
@@ -457,12 +457,27 @@ def _accelerations_into(q, qd, actuators, tip_force, mode, gravity, mass, inerti
                         contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, qdd):
     """Forward dynamics qdd from the actuators (slew torque N m, three cylinder forces N) and the
     digging resistance at K (world frame, N) into qdd: the right-hand side the integrators evaluate."""
-    n = q.shape[0]
+    if q.shape[0] == 10:
+        _accelerations_n(10, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                         anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
+                         ground_z, grip, lin_k, lin_c, ws, qdd)
+    else:
+        _accelerations_n(4, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                         anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
+                         ground_z, grip, lin_k, lin_c, ws, qdd)
+
+
+@njit(cache=_CACHE, inline='always')
+def _accelerations_n(n, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
+                     anchors, links, branch, stop_q, stop_k, stop_c,
+                     contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, qdd):
+    """:func:`_accelerations_into` for n coordinates, the terms inlined with n a constant (no call that
+    passes some twenty arrays)."""
     j0 = n - 4
     m_mat, chol, f, jk, ds, _ = _solve_views(ws, n)
-    _terms_into(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
-                stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c,
-                ws, m_mat, f, jk, ds, True)
+    _terms_n(n, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
+             stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c,
+             ws, m_mat, f, jk, ds, True)
     f[j0] += actuators[0]                                                  # eq. (14)
     for c in range(3):
         f[j0 + c + 1] += actuators[c + 1] * ds[c]                          # eq. (33)
