@@ -79,10 +79,7 @@ def _bare(mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, b
 def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation, into
     the views of :func:`_kin_views` (see :func:`kinematics` for what they hold)."""
-    if q.shape[0] == 10:
-        _kinematics_n(10, q, qd, ell, ell_c, axes, ws)
-    else:
-        _kinematics_n(4, q, qd, ell, ell_c, axes, ws)
+    _kinematics_n(q.shape[0], q, qd, ell, ell_c, axes, ws)
 
 
 @njit(cache=_CACHE, inline='always')
@@ -306,14 +303,9 @@ def _terms_into(q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
     f_p = Q_g (13), (39) + soil foundation forces (39) + the cylinder end stops, minus the
     velocity-product part of the generalized inertia forces (9), (40).
     """
-    if q.shape[0] == 10:
-        _terms_n(10, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
-                 stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, m_mat, f, jk,
-                 ds, velocity_terms)
-    else:
-        _terms_n(4, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
-                 stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, m_mat, f, jk,
-                 ds, velocity_terms)
+    _terms_n(q.shape[0], q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch,
+             stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, m_mat, f,
+             jk, ds, velocity_terms)
 
 
 @njit(cache=_CACHE, inline='always')
