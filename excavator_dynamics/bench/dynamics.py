@@ -150,9 +150,9 @@ def bench_hydraulics(model: ExcavatorModel, *, steps: int = 200, repeats: int = 
     For each case the hydraulic simulator first runs ``lead_in`` steps under its spools; both simulators
     then start every run from that state, the force-driven one with the actuator forces the circuit gives
     there, held. So both integrate the same motion of the chassis on its Winkler bed, whose cost depends on
-    it (a point at rest skips the grip's tanh). Timed as one Python call a step (as a lock-step client
-    steps) and in batches of ``steps`` in one call (as the node's physics thread steps); short runs
-    alternating between the four simulators, best of ``repeats`` (the least disturbed by other processes).
+    it (a point sliding faster than 2 v_s takes a division for its grip). Timed as one Python call a step
+    (as a lock-step client steps) and in batches of ``steps`` in one call (as the node's physics thread
+    steps); short runs alternating between the four simulators, best of ``repeats`` (the least disturbed by other processes).
     """
     from ..hydraulics import parse_hydraulics, stability_margin
     from ..sim.simulator import Simulator
