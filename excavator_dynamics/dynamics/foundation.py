@@ -42,9 +42,9 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
         return energy
     w0, w1, w2 = _mv(e_mat, qd[3], qd[4], qd[5])      # omega_0^(0), eq. (35)
     # a point r of frame 0 moves at qd[0:3] + A_{-1,0} (omega x r) = qd[0:3] + B r in the world, B = A_{-1,0} ~omega
-    b00, b01, b02 = rot0[0, 1] * w2 - rot0[0, 2] * w1, rot0[0, 2] * w0 - rot0[0, 0] * w2, rot0[0, 0] * w1 - rot0[0, 1] * w0
-    b10, b11, b12 = rot0[1, 1] * w2 - rot0[1, 2] * w1, rot0[1, 2] * w0 - rot0[1, 0] * w2, rot0[1, 0] * w1 - rot0[1, 1] * w0
-    b20, b21, b22 = rot0[2, 1] * w2 - rot0[2, 2] * w1, rot0[2, 2] * w0 - rot0[2, 0] * w2, rot0[2, 0] * w1 - rot0[2, 1] * w0
+    b00, b01, b02 = _c3(rot0[0, 0], rot0[0, 1], rot0[0, 2], w0, w1, w2)   # row i of B: (row i of A) x omega
+    b10, b11, b12 = _c3(rot0[1, 0], rot0[1, 1], rot0[1, 2], w0, w1, w2)
+    b20, b21, b22 = _c3(rot0[2, 0], rot0[2, 1], rot0[2, 2], w0, w1, w2)
     a20, a21, a22 = rot0[2, 0], rot0[2, 1], rot0[2, 2]
     mu = grip[0]
     to_u = 0.5 / grip[1]                               # u = |v| / (2 v_s)
