@@ -139,7 +139,8 @@ class HydraulicCircuit:
         """dp/dt (9,) and the powers [pump, throttling, mechanical (W), pump flow (m^3/s)] at the current
         pressures and spools, strokes x and speeds xd (4,)."""
         f, jac, power = np.empty(hk.NODES), np.empty((hk.NODES, hk.NODES)), np.empty(4)
-        hk.rates(self.p, self.u, np.asarray(xd, dtype=float), self.volumes(x), *self.args, f, jac, power)
+        hk.rates(self.p, self.u, np.asarray(xd, dtype=float), self.params.bulk_modulus_pa / self.volumes(x),
+                 *self.args, f, jac, power)
         return f, power
 
     def power_balance(self, x: np.ndarray, xd: np.ndarray) -> PowerBalance:

@@ -54,13 +54,14 @@ def orifice(c, dp, dpt):
 
 
 @njit(cache=_CACHE, inline='always')
-def _link(i, j, q, g, beta, vol, f, jac):
-    """Flow q (m^3/s) from node i to node j (j < 0: the tank) with slope g = dq/d(p_i - p_j)."""
-    ci = beta / vol[i]
+def _link(i, j, q, g, stiff, f, jac):
+    """Flow q (m^3/s) from node i to node j (j < 0: the tank) with slope g = dq/d(p_i - p_j); stiff (9,)
+    holds each node's beta / V."""
+    ci = stiff[i]
     f[i] -= q * ci
     jac[i, i] -= g * ci
     if j >= 0:
-        cj = beta / vol[j]
+        cj = stiff[j]
         f[j] += q * cj
         jac[i, j] += g * ci
         jac[j, j] -= g * cj
@@ -70,7 +71,7 @@ def _link(i, j, q, g, beta, vol, f, jac):
 @njit(cache=_CACHE)
 def workspace():
     """Scratch arrays for the kernels, made once per call from Python: two sets of rates and Jacobians (the
-    step's start and trial states) and rows for the solver, the trial pressures, volumes and powers."""
+    step's start and trial states) and rows for the solver, the trial pressures, the nodes' stiffness beta / V and the powers."""
     return np.empty((2, NODES)), np.empty((2, NODES, NODES)), np.empty((7, NODES))
 
 
@@ -86,8 +87,9 @@ def volumes(x, sc, fp, vol):
 
 
 @njit(cache=_CACHE)
-def rates(p, u, xd, vol, sc, fp, f, jac, power):
-    """Into f, jac, power: dp/dt (9,), its Jacobian J = d(dp/dt)/dp (9, 9), the powers (W, against tank pressure):
+def rates(p, u, xd, stiff, sc, fp, f, jac, power):
+    """Into f, jac, power, with stiff (9,) = beta / V_i of each node (Pa/m^3: the volumes are held over a
+    step, so the divisions are done once): dp/dt (9,), its Jacobian J = d(dp/dt)/dp (9, 9), the powers (W, against tank pressure):
     [pump (p_P - p_T) Q_P, throttling (sum of Q dp over every orifice, leak and relief), mechanical
     (sum of ((p_a - p_T) A_a - (p_b - p_T) A_b) dx/dt), pump flow Q_P (m^3/s)]; returns the mode: a number
     that changes whenever a valve switches (a load check, a relief, the regulator's limits, the sensed port).
@@ -95,7 +97,7 @@ def rates(p, u, xd, vol, sc, fp, f, jac, power):
     The anti-cavitation make-up valves are ideal check valves from the tank: a chamber at tank pressure
     whose net flow is outward is fed the deficit, so no pressure goes below the tank's.
     """
-    beta, tank, dpt = sc[BETA], sc[TANK], sc[DPT]
+    tank, dpt = sc[TANK], sc[DPT]
     root = sc[CD] * math.sqrt(2.0 / sc[RHO])
     f[:] = 0.0
     jac[:, :] = 0.0
@@ -114,27 +116,27 @@ def rates(p, u, xd, vol, sc, fp, f, jac, power):
             if q < 0.0:                          # the load check valve: no flow back into the pump line
                 q, g = 0.0, 0.0
                 mode += 1 << fn
-            _link(PUMP, port_in, q, g, beta, vol, f, jac)
+            _link(PUMP, port_in, q, g, stiff, f, jac)
             loss += q * (p[PUMP] - p[port_in])
             q, g = orifice(root * opening * out_area, p[port_out] - tank, dpt)
-            _link(port_out, -1, q, g, beta, vol, f, jac)
+            _link(port_out, -1, q, g, stiff, f, jac)
             loss += q * (p[port_out] - tank)
             if p[port_in] > ls_p:                # the shuttle network senses the highest working port
                 ls_p, ls_node = p[port_in], port_in
         for i in (a, b):
             dp = p[i] - tank                     # spool clearance leakage to tank
-            _link(i, -1, r[LEAK] * dp, r[LEAK], beta, vol, f, jac)
+            _link(i, -1, r[LEAK] * dp, r[LEAK], stiff, f, jac)
             loss += r[LEAK] * dp * dp
             over = p[i] - r[RELIEF]             # port relief: cracking pressure, finite gradient
             if over > 0.0:
-                _link(i, -1, sc[KREL] * over, sc[KREL], beta, vol, f, jac)
+                _link(i, -1, sc[KREL] * over, sc[KREL], stiff, f, jac)
                 loss += sc[KREL] * over * (p[i] - tank)
                 mode += 1 << (4 + i)
         dp = p[a] - p[b]                         # across the piston
-        _link(a, b, r[LEAK_INT] * dp, r[LEAK_INT], beta, vol, f, jac)
+        _link(a, b, r[LEAK_INT] * dp, r[LEAK_INT], stiff, f, jac)
         loss += r[LEAK_INT] * dp * dp
-        f[a] -= r[A_A] * xd[fn] * beta / vol[a]
-        f[b] += r[A_B] * xd[fn] * beta / vol[b]
+        f[a] -= r[A_A] * xd[fn] * stiff[a]
+        f[b] += r[A_B] * xd[fn] * stiff[b]
         power[2] += ((p[a] - tank) * r[A_A] - (p[b] - tank) * r[A_B]) * xd[fn]
     # load-sensing pump: displacement set by a proportional regulator holding p_P at p_LS + margin (capped
     # at the main relief setting: the pressure cut-off), flow limited by the maximum and the engine's power
@@ -157,14 +159,14 @@ def rates(p, u, xd, vol, sc, fp, f, jac, power):
         eps, d_eps = 0.0, 0.0
         mode += 1 << 15
     q_pump = eps * q_lim
-    cp = beta / vol[PUMP]
+    cp = stiff[PUMP]
     f[PUMP] += q_pump * cp
     jac[PUMP, PUMP] += (-d_eps * q_lim + eps * dq_lim) * cp
     if ls_node >= 0:
         jac[PUMP, ls_node] += d_eps * d_set * q_lim * cp
     over = p[PUMP] - sc[MAIN]
     if over > 0.0:
-        _link(PUMP, -1, sc[KREL] * over, sc[KREL], beta, vol, f, jac)
+        _link(PUMP, -1, sc[KREL] * over, sc[KREL], stiff, f, jac)
         loss += sc[KREL] * over * (p[PUMP] - tank)
         mode += 1 << 16
     mode += (ls_node + 1) << 17
@@ -217,17 +219,19 @@ def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
     """
     fs, jacs, rows = unowned(ws[0]), unowned(ws[1]), unowned(ws[2])   # views without reference counts
     state, x, xd, sc, fp = unowned(state), unowned(x), unowned(xd), unowned(sc), unowned(fp)
-    dp, y, z, trial, vol, power, rhs = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6]
+    dp, y, z, trial, stiff, power, rhs = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6]
     h = dt / substeps
     lag = math.exp(-h / sc[TAU])
-    volumes(x, sc, fp, vol)
+    volumes(x, sc, fp, stiff)
+    for i in range(NODES):                               # the volumes are held over the step: beta / V once
+        stiff[i] = sc[BETA] / stiff[i]
     p = window(state, 0, (NODES,))
     u = window(state, U0, (4,))
     for _ in range(substeps):
         for fn in range(4):
             u[fn] = state[UCMD0 + fn] + (u[fn] - state[UCMD0 + fn]) * lag
         cur = 0                                          # fs[cur], jacs[cur]: the rates at p
-        mode = rates(p, u, xd, vol, sc, fp, fs[cur], jacs[cur], power)
+        mode = rates(p, u, xd, stiff, sc, fp, fs[cur], jacs[cur], power)
         left = h
         step = h
         while left > 0.0:
@@ -237,7 +241,7 @@ def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
             _implicit_solve(step, jacs[cur], rhs, dp, y, z)
             for i in range(NODES):
                 trial[i] = max(p[i] + dp[i], sc[TANK])   # ideal make-up (chambers), the pump line's floor
-            mode1 = rates(trial, u, xd, vol, sc, fp, fs[1 - cur], jacs[1 - cur], power)
+            mode1 = rates(trial, u, xd, stiff, sc, fp, fs[1 - cur], jacs[1 - cur], power)
             if mode1 != mode and step > h * MIN_FRACTION:
                 step *= 0.5
                 continue
@@ -301,18 +305,18 @@ def hydraulic_update(q, qd, dt, substeps, state, actuators, sc, fp, ws, anchors,
 
 
 @njit(cache=_CACHE)
-def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force, sc, fp, bound):
-    """`steps` physics steps: the circuit's update at the step's start state, then one RK4 step of the
-    mechanics with the resulting actuator forces held (the force-driven step, unchanged); returns the new
-    (q, qd). ``bound`` is the model's ``bound_parameters`` (dynamics/bound.py: one argument to dispatch
-    instead of 21), unpacked into its ``kernel_args`` for the RK4 step and the cylinder geometry. Every
-    array is allocated once per call and passed on as an unowned view (dynamics/views.py), so the loop
-    counts no references."""
+def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force, sc, fp, bound, q_out, qd_out):
+    """`steps` physics steps from (q, qd) into (q_out, qd_out): the circuit's update at the step's start
+    state, then one RK4 step of the mechanics with the resulting actuator forces held (the force-driven
+    step, unchanged). ``bound`` is the model's ``bound_parameters`` (dynamics/bound.py: one argument to
+    dispatch instead of 21), unpacked into its ``kernel_args`` for the RK4 step and the cylinder geometry.
+    The outputs come preallocated, as ``model.rk4``'s do (boxing two new arrays back to Python cost more
+    than the circuit's update); one scratch array is allocated per call and every array passed on as an
+    unowned view (dynamics/views.py), so the loop counts no references."""
     model_args = unpack(bound)
     ell, axes, anchors, links, branch = (model_args[4], model_args[6], model_args[8], model_args[9],
                                          model_args[10])
     n = q.shape[0]
-    q_out, qd_out = q.copy(), qd.copy()
     o = k.workspace_size(n)
     scratch = np.empty(o + GEO_SIZE + 8 + 9 * NODES + 2 * NODES * NODES)
     rk_ws = window(scratch, 0, (o,))
@@ -322,11 +326,13 @@ def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force,
     o += GEO_SIZE + 8                                    # then :func:`workspace`'s three arrays
     ws = (window(scratch, o, (2, NODES)), window(scratch, o + 2 * NODES, (2, NODES, NODES)),
           window(scratch, o + 2 * NODES + 2 * NODES * NODES, (7, NODES)))
-    y, v, act, tip = unowned(q_out), unowned(qd_out), unowned(actuators), unowned(tip_force)
+    y, v, act, tip = window(q_out, 0, (n,)), window(qd_out, 0, (n,)), unowned(actuators), unowned(tip_force)
+    for i in range(n):
+        y[i] = q[i]
+        v[i] = qd[i]
     for _ in range(steps):
         _strokes_into(y, v, anchors, links, branch, ell, axes, geo, x, xd)
         pressure_step(dt, substeps, state, x, xd, sc, fp, ws)
         actuator_forces(state, xd, fp, act)
         k._rk4_into(y, v, dt, 1, act, tip, *model_args, rk_ws, y, v)
     keep_alive(scratch)
-    return q_out, qd_out

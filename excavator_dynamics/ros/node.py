@@ -82,8 +82,8 @@ class ExcavatorSimNode(Node):
         self._parameter_service = ExplainingParameterService(self)
         p = prm.declare(self)
         notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: self.get_logger().info(
-            'compiling the numba kernels (first start after an install: about 40-60 s; then about 3 s; '
-            '`make setup` compiles them ahead)'))
+            'compiling the numba kernels (first start after an install: about 2 min, up to 5 min on a slower '
+            'machine of this kind; then about 3 s; `make setup` compiles them ahead)'))
         notice.daemon = True
         notice.start()
         try:

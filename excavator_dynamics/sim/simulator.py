@@ -269,9 +269,10 @@ class Simulator:
         m = self.model
         hyd = self.hydraulics
         if self.soil is None and hyd is not None:
-            self.q, self.qd = hk.hydraulic_rk4_steps(self.q, self.qd, self.dt_s, n, hyd.substeps, hyd.state,
-                                                     self._actuators, self._tip_force, *hyd.args,
-                                                     m.bound_parameters)
+            q, qd = np.empty_like(self.q), np.empty_like(self.qd)
+            hk.hydraulic_rk4_steps(self.q, self.qd, self.dt_s, n, hyd.substeps, hyd.state, self._actuators,
+                                   self._tip_force, *hyd.args, m.bound_parameters, q, qd)
+            self.q, self.qd = q, qd
             self.step_count += n
             return
         if self.soil is None:
