@@ -68,8 +68,9 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     node = None
     try:
-        node = ExcavatorSimNode()
-        freeze_gc()
+        node = ExcavatorSimNode(start_physics_thread=False)
+        freeze_gc()             # its full collection holds the GIL for tens of ms: before the physics runs
+        node.start_physics()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
