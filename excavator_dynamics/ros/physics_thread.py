@@ -13,6 +13,8 @@ import traceback
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+
     from excavator_dynamics.ros.node import ExcavatorSimNode
 
 
@@ -61,9 +63,17 @@ class PhysicsThread:
         with node.lock:
             return 0 if node.paused else node.core.steps(n, node.pacing.batch_steps)
 
+    def _logger(self) -> RcutilsLogger | None:
+        """The node's logger, or None once its context is shut down (a Ctrl-C): a line logged then would fail
+        to reach /rosout and print an rcl error instead."""
+        return self._node.get_logger() if self._node.context.ok() else None
+
     def on_timeout(self) -> None:
         policy = self._node.policy
-        self._node.get_logger().warning(
+        logger = self._logger()
+        if logger is None:
+            return
+        logger.warning(
             f'no command for {policy.timeout_steps / self._node.physics_rate_hz:g} s of sim time: '
             f'{"neutral spools" if policy.sim.hydraulics is not None else policy.timeout_policy} until the next '
             'one', throttle_duration_sec=1.0)
@@ -71,10 +81,12 @@ class PhysicsThread:
     def on_divergence(self, speed: float) -> None:
         node = self._node
         policy = node.core.divergence_policy
-        node.get_logger().error(
-            f'the state diverged at sim time {node.sim_time_ns * 1e-9:.6f} s (|qd| {speed:.3g} > '
-            f'{node.core.speed_limit:g}, or non-finite): nothing published from it; policy {policy!r} '
-            f'({node.divergence_count} so far)', throttle_duration_sec=1.0)
+        logger = self._logger()
+        if logger is not None:
+            logger.error(
+                f'the state diverged at sim time {node.sim_time_ns * 1e-9:.6f} s (|qd| {speed:.3g} > '
+                f'{node.core.speed_limit:g}, or non-finite): nothing published from it; policy {policy!r} '
+                f'({node.divergence_count} so far)', throttle_duration_sec=1.0)
         if policy == 'pause':
             self.resume_on_reset = not node.paused     # a lock-step (paused) client stays paused
             node.pacing.set_paused(True)
@@ -87,10 +99,13 @@ class PhysicsThread:
         if hasattr(node.recording.recorder, 'record_value'):
             node.recording.recorder.record_value('real_time_factor', node.sim_time_ns, achieved)
         asked = node.pacing.real_time_factor
-        if asked > 0 and achieved < 0.95 * asked:
-            node.get_logger().warning(f'real_time_factor {achieved:.3f} achieved of {asked:g} asked: '
-                                      'the machine cannot keep up', throttle_duration_sec=5.0)
+        logger = self._logger()
+        if logger is not None and asked > 0 and achieved < 0.95 * asked:
+            logger.warning(f'real_time_factor {achieved:.3f} achieved of {asked:g} asked: the machine cannot '
+                           'keep up', throttle_duration_sec=5.0)
 
     def on_behind(self, behind_s: float) -> None:
-        self._node.get_logger().warning(f'{behind_s:.3f} s behind the wall clock: not catching up (real-time '
-                                        'factor drops)', throttle_duration_sec=5.0)
+        logger = self._logger()
+        if logger is not None:
+            logger.warning(f'{behind_s:.3f} s behind the wall clock: not catching up (real-time factor '
+                           'drops)', throttle_duration_sec=5.0)
