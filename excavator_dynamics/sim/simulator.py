@@ -80,10 +80,13 @@ _OUTPUT_SIZE = _OUTPUT_ENDS[-1]
 SNAPSHOT_NUMBERS: tuple[tuple[str, int], ...] = OUTPUT_FIELDS + (('cutting_depth_m', 1), ('payload_mass_kg', 1))
 
 
+_R_REP = np.ascontiguousarray(R_REP_PAPER)       # a constant of the compiled code below
+
+
 @k.njit(cache=True, inline='always')
 def _rep(out, at, x0, x1, x2):
-    """R_REP_PAPER (x0, x1, x2) into out[at:at + 3]: REP 103 x = the paper's y, y = -x."""
-    out[at], out[at + 1], out[at + 2] = x1, -x0, x2
+    """R_REP_PAPER (x0, x1, x2) into out[at:at + 3]."""
+    out[at], out[at + 1], out[at + 2] = k._mv(_R_REP, x0, x1, x2)
 
 
 @k.njit(cache=True, inline='always')
@@ -91,9 +94,10 @@ def _rep_quaternion(out, at, rot, scratch):
     """The REP 103 quaternion (x, y, z, w) of the paper-frame rotation rot, R_REP rot R_REP^T, into out."""
     for i in range(3):
         for c in range(3):
-            si = -1.0 if i == 1 else 1.0
-            sc = -1.0 if c == 1 else 1.0
-            scratch[i, c] = si * sc * rot[1 - i if i < 2 else 2, 1 - c if c < 2 else 2]
+            acc = 0.0
+            for a in range(3):
+                acc += _R_REP[i, a] * (rot[a, 0] * _R_REP[c, 0] + rot[a, 1] * _R_REP[c, 1] + rot[a, 2] * _R_REP[c, 2])
+            scratch[i, c] = acc
     quat = k.quaternion_xyzw(scratch)
     for i in range(4):
         out[at + i] = quat[i]
