@@ -405,7 +405,7 @@ def _cholesky_solve_into(a, b, l, x):
 @njit(cache=_CACHE, inline='always')
 def _cholesky_n(n, a, b, l, x):
     """:func:`_cholesky_solve_into` for a constant n: a = L L^T column by column (the rows of a column are
-    independent), L's diagonal kept as its reciprocal, then the two triangular solves into x."""
+    independent), then the two triangular solves into x."""
     a, b, l, x = window(a, 0, (n, n)), window(b, 0, (n,)), window(l, 0, (n, n)), window(x, 0, (n,))
     for j in range(n):
         acc = a[j, j]
