@@ -60,6 +60,23 @@ def test_paused_step_publishes_every_period_exactly():
         assert stamp_ns(last) == 53_000_000
 
 
+def test_step_returns_once_every_state_topic_has_its_last_publication():
+    """Headerless topics too (their publication sequence numbers): no topic lags the joint state."""
+    with SimHarness({'publish_rate_hz': 250.0, 'actuation': 'hydraulic'}) as h:
+        keys = h.node.publication.state_keys
+        assert {'clock', 'payload_mass', 'cutting_depth', 'pump_pressure', 'pump_flow'} <= set(keys)
+        for n in (1, 4, 9, 40):
+            t_ns = stamp_ns(h.step(n))
+            for key in keys:
+                last = h.latest(key)
+                if key == 'clock':
+                    assert mc.ns_from_stamp(last.clock) == t_ns
+                elif hasattr(last, 'header'):
+                    assert stamp_ns(last) == t_ns, key
+            counts = {key: len(h.messages(key)) for key in keys}
+            assert len(set(counts.values())) == 1, counts      # every topic has every publication since discovery
+
+
 def test_constant_boom_force_moves_the_boom_as_the_model_says(model):
     from excavator_dynamics.sim.simulator import Simulator
     slew, cyl = static_forces(model)

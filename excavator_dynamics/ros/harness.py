@@ -102,6 +102,7 @@ class SimHarness:
         self._recorder = recorder
         self._cli_args = cli_args
         self._received: dict[str, list[Any]] = {}
+        self._last_sequence: dict[str, int] = {}
         self._cond = threading.Condition()
         self._publishers: dict[str, Any] = {}
         self._started = False
@@ -128,6 +129,7 @@ class SimHarness:
                                            namespace=self.namespace)
             for key, publisher in self.node.publication.publishers.items():   # terrain only with a soil model
                 self._received[key] = []
+                self._last_sequence[key] = 0
                 self.probe.create_subscription(topic_type(key), publisher.topic_name, self._callback(key),
                                                _probe_qos(key))
             self.executor = SingleThreadedExecutor(context=self.context)
@@ -184,10 +186,11 @@ class SimHarness:
         return all(pub.get_subscription_count() > 0 for pub in node.publication.publishers.values())
 
     # ------------------------------------------------------------------ received messages
-    def _callback(self, key: str) -> Callable[[Any], None]:
-        def on_message(msg: Any) -> None:
+    def _callback(self, key: str) -> Callable[[Any, Any], None]:
+        def on_message(msg: Any, info: Any) -> None:
             with self._cond:
                 self._received[key].append(msg)
+                self._last_sequence[key] = info['publication_sequence_number'] or 0
                 self._cond.notify_all()
         return on_message
 
@@ -287,16 +290,31 @@ class SimHarness:
     def step(self, n: int = 1, *, wait: bool = True) -> Any:
         """Advance the (paused) sim ``n`` physics steps; return the joint state published after them.
 
-        With ``wait`` False, returns None at once.
+        Returns once every state topic (``joint_states``, ``/clock``, ``~/cylinder_states``, ... and the
+        circuit's topics) has delivered the publication that ends the steps, so :meth:`messages` holds it
+        on each. With ``wait`` False, returns None at once.
         """
         node = self.node
         assert node is not None
         node.step(n)
         if not wait:
             return None
+        self.wait_for_publication(node.publish_count)
         t_ns = node.sim_time_ns
         return self.wait_for_message(
             'joint_states', lambda m: m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == t_ns)
+
+    def wait_for_publication(self, count: int, *, timeout_s: float | None = None) -> None:
+        """Wait until every state topic has delivered the node's ``count``-th publication (or a later one).
+
+        A topic's messages carry the publication sequence numbers of their publisher, and the node
+        publishes each state topic once per publication, so this holds for headerless topics too.
+        """
+        node = self.node
+        assert node is not None
+        keys = node.publication.state_keys
+        self.wait_for(lambda: all(self._last_sequence[key] >= count for key in keys), timeout_s=timeout_s,
+                      what=f'publication {count} on every state topic')
 
     def call(self, service: str, request: Any, *, timeout_s: float | None = None) -> Any:
         """Call a service of the node (``reset``, ``pause`` or ``record``) from the probe; return the response."""
