@@ -248,6 +248,29 @@ def test_rk4_converges_at_fourth_order(rigid):
     assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.25)
 
 
+@pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
+def test_rk4_into_outputs_and_in_place_equal_new_arrays(foundation):
+    """``out=`` (and stepping q, qd in place, as mj_step steps its MjData) gives the new-array result to the
+    bit; outputs or inputs of the wrong length are refused, not read past."""
+    m = load_model(foundation=foundation)
+    q, qd, _ = random_state(m, RNG)
+    act, tip = np.r_[1e4, 2e5, -1e5, 5e4], np.array([2e3, -1e3, 5e3])
+    q1, qd1 = m.rk4(q, qd, 1e-3, 7, act, tip)
+    out = np.full(m.dof, np.nan), np.full(m.dof, np.nan)
+    assert m.rk4(q, qd, 1e-3, 7, act, tip, out=out) is out
+    assert np.array_equal(out[0], q1) and np.array_equal(out[1], qd1)
+    y, v = q.copy(), qd.copy()
+    for _ in range(7):
+        m.rk4(y, v, 1e-3, 1, act, tip, out=(y, v))
+    assert np.array_equal(y, q1) and np.array_equal(v, qd1)
+    with pytest.raises(ValueError, match='wrong length'):
+        m.rk4(q, qd, 1e-3, 1, act, tip, out=(np.empty(m.dof), np.empty(m.dof - 1)))
+    with pytest.raises(ValueError, match='wrong length'):
+        m.rk4(q, qd[:-1], 1e-3, 1, act, tip)
+    with pytest.raises(ValueError, match='4 entries'):
+        m.rk4(q, qd, 1e-3, 1, act[:3], tip)
+
+
 def test_end_stops_stop_the_motion(rigid):
     """Cylinders slammed out and in with 1.5-3 times their holding forces: every joint stays within its
     stroke-derived range but for the stiff contact's overtravel (a few cm of stroke at full-speed impact),

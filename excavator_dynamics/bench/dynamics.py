@@ -37,17 +37,20 @@ def call_timers(model: ExcavatorModel) -> dict[str, Timer]:
 
 
 def step_timers(model: ExcavatorModel, *, rate_hz: float = 1000.0, steps: int = 2000) -> dict[str, Timer]:
-    """µs per dynamics evaluation in a compiled loop, per RK4 step called once from Python (model.rk4), and
-    per RK4 step inside one compiled call of `steps` steps."""
+    """µs per dynamics evaluation in a compiled loop, per RK4 step called once from Python (model.rk4:
+    returning new arrays, 'step', and into preallocated ones, 'step_out', as mj_step writes into its MjData),
+    and per RK4 step inside one compiled call of `steps` steps."""
     q, qd, act = _state(model)
     tip = np.zeros(3)
     count = 10000
     dt = 1.0 / rate_hz
-    k.repeat_accelerations(10, q, qd, act, tip, *model.kernel_args)
+    out = np.empty(model.dof), np.empty(model.dof)
+    k.repeat_accelerations(10, model.bound_parameters, q, qd, act, tip)
     model.rk4(q, qd, dt, 1, act, tip)
     return {
-        'eval': lambda: _timed(lambda: k.repeat_accelerations(count, q, qd, act, tip, *model.kernel_args)) / count * 1e6,
+        'eval': lambda: _timed(lambda: k.repeat_accelerations(count, model.bound_parameters, q, qd, act, tip)) / count * 1e6,
         'step': lambda: _best_us(lambda: model.rk4(q, qd, dt, 1, act, tip), 1000, repeats=3),
+        'step_out': lambda: _best_us(lambda: model.rk4(q, qd, dt, 1, act, tip, out=out), 1000, repeats=3),
         'loop': lambda: _timed(lambda: model.rk4(q, qd, dt, steps, act, tip)) / steps * 1e6}
 
 
@@ -225,7 +228,9 @@ def dynamics_table(*, rate_hz: float = 1000.0, threads: int = 2) -> list[tuple[s
             add(f'{foundation}: model.{name}  [ref pin.aba]', timer, pin)
         steps = step_timers(model, rate_hz=rate_hz)
         add(f'{foundation}: compiled evaluation (forward dynamics)  [ref pin.aba]', steps['eval'], pin)
-        add(f'{foundation}: RK4 step, one Python call (model.rk4)  [ref mj_step]', steps['step'], mj_step)
+        add(f'{foundation}: RK4 step, one Python call (model.rk4, out=)  [ref mj_step]', steps['step_out'], mj_step)
+        add(f'{foundation}: RK4 step, one Python call (model.rk4, new arrays)  [ref mj_step]', steps['step'],
+            mj_step)
         add(f'{foundation}: RK4 step in a 2000-step compiled call  [ref mj_step]', steps['loop'], mj_step)
         for controller in (False, True):
             what = 'example PD law' if controller else 'command array'

@@ -1,11 +1,6 @@
-"""The model's parameters bound once into one array, and one compiled entry per public model call.
+"""One compiled entry per public model call, each taking the model's bound parameter array (packing.py).
 
-numba checks the type of every argument of every call from Python: a call with the model's 21 parameter
-arrays costs more than the dynamics it evaluates. :func:`bind` packs them into one float64 array (a header
-of offsets and shapes, then the data) and every entry here takes that array, the state and preallocated
-outputs, and unpacks the parameters in compiled code as unowned views (views.py): one dispatch of a few
-arrays per call. The model keeps its mass, mass centres and inertias as views into the bound array, so that
-a payload change (``ExcavatorModel.set_payload``) reaches the entries without packing again.
+Every entry takes that array, the state and preallocated outputs: one dispatch of a few arrays per call.
 """
 from __future__ import annotations
 
@@ -13,69 +8,10 @@ import numpy as np
 
 from . import kernel as k
 from .kernel import njit
+from .packing import unpack
 from .views import keep_alive, unowned, window
 
-# (ndim) of each kernel argument, in the order of ExcavatorModel's kernel arguments (0: a scalar)
-ARGUMENT_NDIMS = (0, 0, 1, 3, 2, 2, 2, 1, 2, 1, 0, 2, 2, 2, 2, 1, 1, 0, 1, 1, 1)
-_HEADER = 4 * len(ARGUMENT_NDIMS)          # per argument: offset, then up to three dimensions
 _CACHE = True
-
-
-def bind(args: tuple) -> tuple[np.ndarray, tuple]:
-    """Pack the kernel arguments into one array; returns it and the arguments with every array replaced by
-    its view into it (so that writes to those views, e.g. a payload, reach the bound array)."""
-    if len(args) != len(ARGUMENT_NDIMS):
-        raise ValueError(f'bind: expected {len(ARGUMENT_NDIMS)} kernel arguments, got {len(args)}')
-    header = np.zeros(_HEADER)
-    chunks: list[np.ndarray] = []
-    offset = _HEADER
-    for i, (value, ndim) in enumerate(zip(args, ARGUMENT_NDIMS)):
-        data = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-        shape = np.shape(value)
-        if len(shape) != ndim:
-            raise ValueError(f'bind: kernel argument {i} has {len(shape)} dimensions, expected {ndim}')
-        header[4 * i] = offset
-        header[4 * i + 1:4 * i + 1 + ndim] = shape
-        chunks.append(data)
-        offset += data.size
-    bound = np.concatenate([header] + chunks)
-    views = []
-    for i, (value, ndim) in enumerate(zip(args, ARGUMENT_NDIMS)):
-        if ndim == 0:
-            views.append(value)
-            continue
-        o = int(header[4 * i])
-        shape = tuple(int(d) for d in header[4 * i + 1:4 * i + 1 + ndim])
-        views.append(bound[o:o + int(np.prod(shape))].reshape(shape))
-    return bound, tuple(views)
-
-
-@njit(cache=_CACHE, inline='always')
-def _a1(p, i):
-    return window(p, int(p[4 * i]), (int(p[4 * i + 1]),))
-
-
-@njit(cache=_CACHE, inline='always')
-def _a2(p, i):
-    return window(p, int(p[4 * i]), (int(p[4 * i + 1]), int(p[4 * i + 2])))
-
-
-@njit(cache=_CACHE, inline='always')
-def _a3(p, i):
-    return window(p, int(p[4 * i]), (int(p[4 * i + 1]), int(p[4 * i + 2]), int(p[4 * i + 3])))
-
-
-@njit(cache=_CACHE, inline='always')
-def _s(p, i):
-    return p[int(p[4 * i])]
-
-
-@njit(cache=_CACHE, inline='always')
-def unpack(p):
-    """The kernel arguments from a bound array, every array an unowned view into it."""
-    return (int(_s(p, 0)), _s(p, 1), _a1(p, 2), _a3(p, 3), _a2(p, 4), _a2(p, 5), _a2(p, 6), _a1(p, 7),
-            _a2(p, 8), _a1(p, 9), int(_s(p, 10)), _a2(p, 11), _a2(p, 12), _a2(p, 13), _a2(p, 14), _a1(p, 15),
-            _a1(p, 16), _s(p, 17), _a1(p, 18), _a1(p, 19), _a1(p, 20))
 
 
 @njit(cache=_CACHE, inline='always')
@@ -84,6 +20,14 @@ def _dof(args, q):
     if q.shape[0] != n:
         raise ValueError('the state vector has the wrong length for the model')
     return n
+
+
+@njit(cache=_CACHE, inline='always')
+def _inputs(n, qd, actuators, tip_force, q_out, qd_out):
+    if qd.shape[0] != n or q_out.shape[0] != n or qd_out.shape[0] != n:
+        raise ValueError('a velocity or output vector has the wrong length for the model')
+    if actuators.shape[0] != 4 or tip_force.shape[0] != 3:
+        raise ValueError('actuators must have 4 entries (slew torque, 3 cylinder forces), tip_force 3')
 
 
 @njit(cache=_CACHE)
@@ -141,20 +85,19 @@ def forward_dynamics(p, q, qd, tau, tip_force, out):
 @njit(cache=_CACHE)
 def actuator_accelerations(p, q, qd, actuators, tip_force, out):
     """qdd from the slew torque and cylinder forces (the integrators' right-hand side) into out (n,)."""
-    args = unpack(p)
-    n = _dof(args, q)
-    k._accelerations_into(unowned(q), unowned(qd), unowned(actuators),
-                          unowned(tip_force), *args, np.empty(k.workspace_size(n)), window(out, 0, (n,)))
+    n = _dof(unpack(p), q)
+    _inputs(n, qd, actuators, tip_force, out, out)
+    k._accelerations_into(p, unowned(q), unowned(qd), unowned(actuators), unowned(tip_force),
+                          np.empty(k.workspace_size(n)), window(out, 0, (n,)))
 
 
 @njit(cache=_CACHE)
 def rk4(p, q, qd, dt, steps, actuators, tip_force, q_out, qd_out):
     """`steps` RK4 steps of dt from (q, qd) into (q_out, qd_out) with the inputs held."""
-    args = unpack(p)
-    n = _dof(args, q)
-    k._rk4_into(unowned(q), unowned(qd), dt, steps, unowned(actuators),
-                unowned(tip_force), *args, np.empty(k.workspace_size(n)), window(q_out, 0, (n,)),
-                window(qd_out, 0, (n,)))
+    n = _dof(unpack(p), q)
+    _inputs(n, qd, actuators, tip_force, q_out, qd_out)
+    k._rk4_into(p, unowned(q), unowned(qd), dt, steps, unowned(actuators), unowned(tip_force),
+                np.empty(k.workspace_size(n)), window(q_out, 0, (n,)), window(qd_out, 0, (n,)))
 
 
 @njit(cache=_CACHE)

@@ -16,6 +16,7 @@ import numpy as np
 from .foundation import LINEAR, RIGID, WINKLER, _soil_foundation_into, soil_foundation_forces  # noqa: F401
 from .rotations import (_bryant_into, _bryant_of_into, _bryant_rate_into, _bryant_rate_of_into, _c3,  # noqa: F401
                         _mtv, _mv, _rodrigues_into, bryant, bryant_rate_matrix, njit, quaternion_xyzw, rodrigues)
+from .packing import unpack
 from .views import keep_alive, unowned, window
 
 _CACHE = True
@@ -444,27 +445,25 @@ def _solve_views(ws, n):
 
 
 @njit(cache=_CACHE)
-def _accelerations_into(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                        anchors, links, branch, stop_q, stop_k, stop_c,
-                        contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, qdd):
+def _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd):
     """Forward dynamics qdd from the actuators (slew torque N m, three cylinder forces N) and the
-    digging resistance at K (world frame, N) into qdd: the right-hand side the integrators evaluate."""
+    digging resistance at K (world frame, N) into qdd: the right-hand side the integrators evaluate.
+
+    The model comes as its bound parameter array p (packing.py), unpacked here: a call that passed the
+    21 parameter arrays would pass some two hundred machine words, and cost a tenth of the evaluation.
+    """
     if q.shape[0] == 10:
-        _accelerations_n(10, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                         anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                         ground_z, grip, lin_k, lin_c, ws, qdd)
+        _accelerations_n(10, q, qd, actuators, tip_force, unpack(p), ws, qdd)
     else:
-        _accelerations_n(4, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                         anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                         ground_z, grip, lin_k, lin_c, ws, qdd)
+        _accelerations_n(4, q, qd, actuators, tip_force, unpack(p), ws, qdd)
 
 
 @njit(cache=_CACHE, inline='always')
-def _accelerations_n(n, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                     anchors, links, branch, stop_q, stop_k, stop_c,
-                     contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, qdd):
-    """:func:`_accelerations_into` for n coordinates, the terms inlined with n a constant (no call that
-    passes some twenty arrays)."""
+def _accelerations_n(n, q, qd, actuators, tip_force, args, ws, qdd):
+    """:func:`_accelerations_into` for n coordinates, the terms inlined with n a constant; args: the
+    model's kernel arguments (:func:`~excavator_dynamics.dynamics.packing.unpack`)."""
+    (mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k, stop_c,
+     contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c) = args
     j0 = n - 4
     m_mat, chol, f, jk, ds, _ = _solve_views(ws, n)
     _terms_n(n, q, qd, mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q,
@@ -479,26 +478,9 @@ def _accelerations_n(n, q, qd, actuators, tip_force, mode, gravity, mass, inerti
 
 
 @njit(cache=_CACHE)
-def accelerations(q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                  anchors, links, branch, stop_q, stop_k, stop_c,
-                  contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c):
-    """qdd of :func:`_accelerations_into` as a new array."""
-    n = q.shape[0]
-    qdd = np.empty(n)
-    args = _bare(mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k,
-                 stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c)
-    ws = np.empty(workspace_size(n))
-    _accelerations_into(unowned(q), unowned(qd), unowned(actuators), unowned(tip_force), *args, ws,
-                        unowned(qdd))
-    return qdd
-
-
-@njit(cache=_CACHE)
-def _rk4_into(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-              tip, anchors, links, branch, stop_q, stop_k, stop_c,
-              contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c, ws, q_out, qd_out):
+def _rk4_into(p, q, qd, dt, steps, actuators, tip_force, ws, q_out, qd_out):
     """Classical fourth-order Runge-Kutta, `steps` fixed steps of dt seconds with constant inputs, from
-    (q, qd) into (q_out, qd_out) (which may be q and qd themselves)."""
+    (q, qd) into (q_out, qd_out) (which may be q and qd themselves); p: the bound parameters."""
     n = q.shape[0]
     _, _, _, _, _, o = _solve_views(ws, n)
     st = window(ws, o, (10, n))
@@ -510,29 +492,21 @@ def _rk4_into(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inert
         y[i] = q[i]
         v[i] = qd[i]
     for _ in range(steps):
-        _accelerations_into(y, v, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                            anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                            ground_z, grip, lin_k, lin_c, ws, k1v)
+        _accelerations_into(p, y, v, actuators, tip_force, ws, k1v)
         for i in range(n):
             ys[i] = y[i] + h * v[i]
             vs[i] = v[i] + h * k1v[i]
             k2q[i] = vs[i]
-        _accelerations_into(ys, vs, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                            anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                            ground_z, grip, lin_k, lin_c, ws, k2v)
+        _accelerations_into(p, ys, vs, actuators, tip_force, ws, k2v)
         for i in range(n):
             ys[i] = y[i] + h * k2q[i]
             vs[i] = v[i] + h * k2v[i]
             k3q[i] = vs[i]
-        _accelerations_into(ys, vs, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                            anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                            ground_z, grip, lin_k, lin_c, ws, k3v)
+        _accelerations_into(p, ys, vs, actuators, tip_force, ws, k3v)
         for i in range(n):
             ys[i] = y[i] + dt * k3q[i]
             vs[i] = v[i] + dt * k3v[i]
-        _accelerations_into(ys, vs, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes, tip,
-                            anchors, links, branch, stop_q, stop_k, stop_c, contact_pts, contact_k, contact_c,
-                            ground_z, grip, lin_k, lin_c, ws, k4v)
+        _accelerations_into(p, ys, vs, actuators, tip_force, ws, k4v)
         for i in range(n):                             # vs holds k4q
             y[i] = y[i] + w * (v[i] + 2.0 * k2q[i] + 2.0 * k3q[i] + vs[i])
             v[i] = v[i] + w * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
@@ -542,16 +516,12 @@ def _rk4_into(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inert
 
 
 @njit(cache=_CACHE)
-def rk4_steps(q, qd, dt, steps, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-              tip, anchors, links, branch, stop_q, stop_k, stop_c,
-              contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c):
+def rk4_steps(p, q, qd, dt, steps, actuators, tip_force):
     """:func:`_rk4_into` returning the new (q, qd) as new arrays."""
     n = q.shape[0]
     q_out, qd_out = np.empty(n), np.empty(n)
-    args = _bare(mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k,
-                 stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c)
     ws = np.empty(workspace_size(n))
-    _rk4_into(unowned(q), unowned(qd), dt, steps, unowned(actuators), unowned(tip_force), *args, ws,
+    _rk4_into(p, unowned(q), unowned(qd), dt, steps, unowned(actuators), unowned(tip_force), ws,
               unowned(q_out), unowned(qd_out))
     return q_out, qd_out
 
@@ -589,17 +559,12 @@ def tip_state(q, qd, mode, ell, ell_c, axes, tip):
 
 
 @njit(cache=_CACHE)
-def repeat_accelerations(count, q, qd, actuators, tip_force, mode, gravity, mass, inertia, ell, ell_c, axes,
-                         tip, anchors, links, branch, stop_q, stop_k, stop_c,
-                         contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c):
+def repeat_accelerations(count, p, q, qd, actuators, tip_force):
     """`count` evaluations of :func:`_accelerations_into` in compiled code, for the benchmark."""
     acc = 0.0
     ws = np.empty(workspace_size(q.shape[0]))
     qdd = np.empty(q.shape[0])
-    args = _bare(mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k,
-                 stop_c, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c)
     for _ in range(count):
-        _accelerations_into(unowned(q), unowned(qd), unowned(actuators), unowned(tip_force), *args,
-                            ws, unowned(qdd))
+        _accelerations_into(p, unowned(q), unowned(qd), unowned(actuators), unowned(tip_force), ws, unowned(qdd))
         acc += qdd[0]
     return acc

@@ -24,6 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import bound as kb
+from .packing import bind
 from . import kernel as k
 from ..config import ConfigError
 from ..conventions import (BASE_COORDINATE_NAMES, BODY_NAMES, CYLINDER_NAMES, FOUNDATIONS, JOINT_AXES,
@@ -98,19 +99,19 @@ class ExcavatorModel:
                 self._stop_c, f.contact_points_m,
                 f.contact_stiffness_n_m, f.contact_damping_n_s_m, f.ground_height_m,
                 f.grip, f.linear_stiffness, f.linear_damping)
-        # one array for the compiled entries (bound.py); the body arrays become views into it
-        self._bound, self._args = kb.bind(args)
+        # one array for the compiled entries (packing.py); the body arrays become views into it
+        self._bound, self._args = bind(args)
         self._mass, self._inertia, self._com = self._args[2], self._args[3], self._args[5]
 
     @property
     def bound_parameters(self) -> np.ndarray:
-        """The model's parameters in one array (dynamics/bound.py), for compiled code: ``bound.unpack`` gives
-        :attr:`kernel_args` back from it."""
+        """The model's parameters in one array (dynamics/packing.py), for compiled code: ``packing.unpack``
+        gives :attr:`kernel_args` back from it; ``k.rk4_steps(model.bound_parameters, ...)``."""
         return self._bound
 
     @property
     def kernel_args(self) -> tuple:
-        """The model's parameters as the compiled kernels take them, flat: ``k.rk4_steps(..., *model.kernel_args)``."""
+        """The model's parameters as the compiled kernels take them, flat: ``k.dynamics_terms(q, qd, *model.kernel_args)``."""
         return self._args
 
     def copy(self) -> ExcavatorModel:
@@ -229,15 +230,19 @@ class ExcavatorModel:
         return out
 
     def rk4(self, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int, actuators: np.ndarray,
-            tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            tip_force_n: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
         """`steps` fixed RK4 steps of dt_s from (q, qd), actuators (slew torque, cylinder forces) and the tip
-        force held; one compiled call. Returns the new (q, qd)."""
+        force held; one compiled call. Returns the new (q, qd): new arrays, or ``out`` = (q_out, qd_out)
+        written in place (float64 arrays of n; they may be q and qd themselves, which steps the state in
+        place as ``mujoco.mj_step`` steps its MjData, and saves the two allocations)."""
         if not (type(q) is _ARRAY and type(qd) is _ARRAY and type(actuators) is _ARRAY
                 and type(tip_force_n) is _ARRAY):       # one test, not four calls: this runs every step
             q, qd, actuators, tip_force_n = _vec(q), _vec(qd), _vec(actuators), _vec(tip_force_n)
-        q_out, qd_out = np.empty(self.dof), np.empty(self.dof)
-        kb.rk4(self._bound, q, qd, float(dt_s), int(steps), actuators, tip_force_n, q_out, qd_out)
-        return q_out, qd_out
+        if out is None:
+            out = np.empty(self.dof), np.empty(self.dof)
+        kb.rk4(self._bound, q, qd, float(dt_s), int(steps), actuators, tip_force_n, out[0], out[1])
+        return out
 
     def generalized_actuator_forces(self, q: np.ndarray, slew_torque_nm: float,
                                     cylinder_forces_n: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..dynamics import kernel as k
-from ..dynamics.bound import unpack
+from ..dynamics.packing import unpack
 from ..dynamics.kernel import njit
 from ..dynamics.views import keep_alive, unowned, window
 
@@ -308,8 +308,8 @@ def hydraulic_update(q, qd, dt, substeps, state, actuators, sc, fp, ws, anchors,
 def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force, sc, fp, bound, q_out, qd_out):
     """`steps` physics steps from (q, qd) into (q_out, qd_out): the circuit's update at the step's start
     state, then one RK4 step of the mechanics with the resulting actuator forces held (the force-driven
-    step, unchanged). ``bound`` is the model's ``bound_parameters`` (dynamics/bound.py: one argument to
-    dispatch instead of 21), unpacked into its ``kernel_args`` for the RK4 step and the cylinder geometry.
+    step, unchanged). ``bound`` is the model's ``bound_parameters`` (dynamics/packing.py: one argument to
+    dispatch instead of 21), which the RK4 step takes as it is; unpacked here for the cylinder geometry.
     The outputs come preallocated, as ``model.rk4``'s do (boxing two new arrays back to Python cost more
     than the circuit's update); one scratch array is allocated per call and every array passed on as an
     unowned view (dynamics/views.py), so the loop counts no references."""
@@ -334,5 +334,5 @@ def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force,
         _strokes_into(y, v, anchors, links, branch, ell, axes, geo, x, xd)
         pressure_step(dt, substeps, state, x, xd, sc, fp, ws)
         actuator_forces(state, xd, fp, act)
-        k._rk4_into(y, v, dt, 1, act, tip, *model_args, rk_ws, y, v)
+        k._rk4_into(bound, y, v, dt, 1, act, tip, rk_ws, y, v)
     keep_alive(scratch)

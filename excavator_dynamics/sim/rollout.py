@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..dynamics import kernel as k
-from ..dynamics.bound import unpack
+from ..dynamics.packing import unpack
 from ..dynamics.views import keep_alive
 from ..dynamics.model import ExcavatorModel
 from ..soil.coupling import _coupled_steps_kernel
@@ -109,7 +109,7 @@ def _rollout_kernel(first, last, q0, qd0, steps, dt_s, commands, law, ref_coeffi
                                                              payload_model)
                 out_payload[i, t + 1] = state[_S_PAYLOAD] * density
             else:
-                q, qd = k.rk4_steps(q, qd, dt_s, 1, act, tip, *case)
+                q, qd = k.rk4_steps(case_bound, q, qd, dt_s, 1, act, tip)
             out_q[i, t + 1] = q
             out_qd[i, t + 1] = qd
             out_act[i, t] = act

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..conventions import ACTUATIONS, R_REP_PAPER
 from ..dynamics import kernel as k
-from ..dynamics.bound import unpack
+from ..dynamics.packing import unpack
 from ..dynamics.model import ExcavatorModel
 from ..dynamics.views import keep_alive, unowned, window
 from ..hydraulics import HydraulicCircuit, HydraulicParameters, parse_hydraulics, require_stable

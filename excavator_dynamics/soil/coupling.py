@@ -18,7 +18,7 @@ from numba import njit
 
 from ..config import ConfigError
 from ..dynamics import kernel as _kernel
-from ..dynamics.bound import unpack as _unpack
+from ..dynamics.packing import unpack as _unpack
 from ..dynamics.views import keep_alive, unowned, window
 from .config import SoilSettings, soil_section
 from .payload import (_NSTATE, _S_DEPTH, _S_DISSIPATED, _S_DUMPED, _S_LOST, _S_PAYLOAD, _S_REMOVED,
@@ -47,7 +47,7 @@ def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, 
     next step's force in ``out``, copied into ``tip_force``), then the bucket's payload in the dynamics
     following the soil in it (in steps of PAYLOAD_RESOLUTION_KG, emptied exactly).
 
-    The model comes as its bound parameter array (``model.bound_parameters``, dynamics/bound.py), whose
+    The model comes as its bound parameter array (``model.bound_parameters``, dynamics/packing.py), whose
     bucket mass, centre and inertia the payload rewrites in place from ``base`` (the bucket's own mass,
     centre and inertia; eq. (13)'s V4 plus a point mass at ``centre``, bucket frame); ``payload_kg`` is the
     payload the model holds now. Step i (from 0) ends at sim time (first_step + i + 1) dt_s, the ``paper``
@@ -65,7 +65,7 @@ def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, 
     for i in range(n):
         q_now[i], qd_now[i] = q[i], qd[i]
     for i in range(steps):
-        _kernel._rk4_into(q_now, qd_now, dt_s, 1, actuators, tip_force, *args, kin, q_now, qd_now)
+        _kernel._rk4_into(bound, q_now, qd_now, dt_s, 1, actuators, tip_force, kin, q_now, qd_now)
         _kernel._tip_state_into(q_now, qd_now, args[0], args[4], args[5], args[6], args[7], kin, p, v, r)
         _advance_kernel(p, v, r, grid, prm, state, dt_s, (first_step + i + 1) * dt_s, out)
         tip_force[0], tip_force[1], tip_force[2] = out[0], out[1], out[2]
