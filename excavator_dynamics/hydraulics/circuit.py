@@ -140,7 +140,7 @@ class HydraulicCircuit:
         pressures and spools, strokes x and speeds xd (4,)."""
         f, jac, power = np.empty(hk.NODES), np.empty((hk.NODES, hk.NODES)), np.empty(4)
         hk.rates(self.p, self.u, np.asarray(xd, dtype=float), self.params.bulk_modulus_pa / self.volumes(x),
-                 *self.args, f, jac, power)
+                 *self.args, f, jac, power, True)
         return f, power
 
     def power_balance(self, x: np.ndarray, xd: np.ndarray) -> PowerBalance:

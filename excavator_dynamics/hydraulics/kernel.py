@@ -70,9 +70,9 @@ def _link(i, j, q, g, stiff, f, jac):
 
 @njit(cache=_CACHE)
 def workspace():
-    """Scratch arrays for the kernels, made once per call from Python: two sets of rates and Jacobians (the
-    step's start and trial states) and rows for the solver, the trial pressures, the nodes' stiffness beta / V and the powers."""
-    return np.empty((2, NODES)), np.empty((2, NODES, NODES)), np.empty((7, NODES))
+    """Scratch arrays for the kernels, made once per call from Python: the rates and their Jacobian, and
+    rows for the solver, the trial pressures, the nodes' stiffness beta / V and the powers."""
+    return np.empty(NODES), np.empty((NODES, NODES)), np.empty((7, NODES))
 
 
 @njit(cache=_CACHE)
@@ -87,7 +87,7 @@ def volumes(x, sc, fp, vol):
 
 
 @njit(cache=_CACHE)
-def rates(p, u, xd, stiff, sc, fp, f, jac, power):
+def rates(p, u, xd, stiff, sc, fp, f, jac, power, flows):
     """Into f, jac, power, with stiff (9,) = beta / V_i of each node (Pa/m^3: the volumes are held over a
     step, so the divisions are done once): dp/dt (9,), its Jacobian J = d(dp/dt)/dp (9, 9), the powers (W, against tank pressure):
     [pump (p_P - p_T) Q_P, throttling (sum of Q dp over every orifice, leak and relief), mechanical
@@ -96,12 +96,16 @@ def rates(p, u, xd, stiff, sc, fp, f, jac, power):
 
     The anti-cavitation make-up valves are ideal check valves from the tank: a chamber at tank pressure
     whose net flow is outward is fed the deficit, so no pressure goes below the tank's.
+
+    Without ``flows`` only the mode is returned (f, jac and power are left alone): what a trial state needs,
+    at half the cost, since it takes no orifice's root.
     """
     tank, dpt = sc[TANK], sc[DPT]
     root = sc[CD] * math.sqrt(2.0 / sc[RHO])
-    f[:] = 0.0
-    jac[:, :] = 0.0
-    power[:4] = 0.0
+    if flows:
+        f[:] = 0.0
+        jac[:, :] = 0.0
+        power[:4] = 0.0
     loss = 0.0
     ls_node = -1
     ls_p = tank
@@ -112,26 +116,33 @@ def rates(p, u, xd, stiff, sc, fp, f, jac, power):
         opening = max(abs(u[fn]) - sc[OVERLAP], 0.0) / (1.0 - sc[OVERLAP])
         if opening > 0.0:
             port_in, port_out, out_area = (a, b, r[A_OUT_B]) if u[fn] > 0.0 else (b, a, r[A_OUT_A])
-            q, g = orifice(root * opening * r[A_IN], p[PUMP] - p[port_in], dpt)
-            if q < 0.0:                          # the load check valve: no flow back into the pump line
-                q, g = 0.0, 0.0
+            dp = p[PUMP] - p[port_in]
+            if dp < 0.0:                         # the load check valve: no flow back into the pump line
                 mode += 1 << fn
-            _link(PUMP, port_in, q, g, stiff, f, jac)
-            loss += q * (p[PUMP] - p[port_in])
-            q, g = orifice(root * opening * out_area, p[port_out] - tank, dpt)
-            _link(port_out, -1, q, g, stiff, f, jac)
-            loss += q * (p[port_out] - tank)
+            elif flows:
+                q, g = orifice(root * opening * r[A_IN], dp, dpt)
+                _link(PUMP, port_in, q, g, stiff, f, jac)
+                loss += q * dp
+            if flows:
+                q, g = orifice(root * opening * out_area, p[port_out] - tank, dpt)
+                _link(port_out, -1, q, g, stiff, f, jac)
+                loss += q * (p[port_out] - tank)
             if p[port_in] > ls_p:                # the shuttle network senses the highest working port
                 ls_p, ls_node = p[port_in], port_in
         for i in (a, b):
+            over = p[i] - r[RELIEF]             # port relief: cracking pressure, finite gradient
+            if over > 0.0:
+                mode += 1 << (4 + i)
+            if not flows:
+                continue
             dp = p[i] - tank                     # spool clearance leakage to tank
             _link(i, -1, r[LEAK] * dp, r[LEAK], stiff, f, jac)
             loss += r[LEAK] * dp * dp
-            over = p[i] - r[RELIEF]             # port relief: cracking pressure, finite gradient
             if over > 0.0:
                 _link(i, -1, sc[KREL] * over, sc[KREL], stiff, f, jac)
                 loss += sc[KREL] * over * (p[i] - tank)
-                mode += 1 << (4 + i)
+        if not flows:
+            continue
         dp = p[a] - p[b]                         # across the piston
         _link(a, b, r[LEAK_INT] * dp, r[LEAK_INT], stiff, f, jac)
         loss += r[LEAK_INT] * dp * dp
@@ -158,18 +169,21 @@ def rates(p, u, xd, stiff, sc, fp, f, jac, power):
     elif eps <= 0.0:
         eps, d_eps = 0.0, 0.0
         mode += 1 << 15
+    over = p[PUMP] - sc[MAIN]
+    if over > 0.0:
+        mode += 1 << 16
+    mode += (ls_node + 1) << 17
+    if not flows:
+        return mode
     q_pump = eps * q_lim
     cp = stiff[PUMP]
     f[PUMP] += q_pump * cp
     jac[PUMP, PUMP] += (-d_eps * q_lim + eps * dq_lim) * cp
     if ls_node >= 0:
         jac[PUMP, ls_node] += d_eps * d_set * q_lim * cp
-    over = p[PUMP] - sc[MAIN]
     if over > 0.0:
         _link(PUMP, -1, sc[KREL] * over, sc[KREL], stiff, f, jac)
         loss += sc[KREL] * over * (p[PUMP] - tank)
-        mode += 1 << 16
-    mode += (ls_node + 1) << 17
     for i in range(PUMP):                        # the make-up check valves
         if p[i] <= tank and f[i] < 0.0:
             f[i] = 0.0
@@ -217,7 +231,7 @@ def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
     which then crosses the switch, and the rest of h follows. The make-up valves and the pump line's floor
     clamp at tank pressure. ``ws`` is :func:`workspace`'s scratch.
     """
-    fs, jacs, rows = unowned(ws[0]), unowned(ws[1]), unowned(ws[2])   # views without reference counts
+    fs, jac, rows = unowned(ws[0]), unowned(ws[1]), unowned(ws[2])    # views without reference counts
     state, x, xd, sc, fp = unowned(state), unowned(x), unowned(xd), unowned(sc), unowned(fp)
     dp, y, z, trial, stiff, power, rhs = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6]
     h = dt / substeps
@@ -230,24 +244,25 @@ def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
     for _ in range(substeps):
         for fn in range(4):
             u[fn] = state[UCMD0 + fn] + (u[fn] - state[UCMD0 + fn]) * lag
-        cur = 0                                          # fs[cur], jacs[cur]: the rates at p
-        mode = rates(p, u, xd, stiff, sc, fp, fs[cur], jacs[cur], power)
+        mode = rates(p, u, xd, stiff, sc, fp, fs, jac, power, True)   # fs, jac: the rates at p
         left = h
         step = h
         while left > 0.0:
             step = min(step, left)
             for i in range(NODES):
-                rhs[i] = step * fs[cur, i]
-            _implicit_solve(step, jacs[cur], rhs, dp, y, z)
+                rhs[i] = step * fs[i]
+            _implicit_solve(step, jac, rhs, dp, y, z)
             for i in range(NODES):
                 trial[i] = max(p[i] + dp[i], sc[TANK])   # ideal make-up (chambers), the pump line's floor
-            mode1 = rates(trial, u, xd, stiff, sc, fp, fs[1 - cur], jacs[1 - cur], power)
+            mode1 = rates(trial, u, xd, stiff, sc, fp, fs, jac, power, False)   # did a valve switch?
             if mode1 != mode and step > h * MIN_FRACTION:
                 step *= 0.5
                 continue
             p[:] = trial
             left -= step
-            cur, mode = 1 - cur, mode1
+            mode = mode1
+            if left > 0.0:                               # the rest of h starts from here
+                rates(p, u, xd, stiff, sc, fp, fs, jac, power, True)
             step *= 2.0
 
 
@@ -318,14 +333,14 @@ def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force,
                                          model_args[10])
     n = q.shape[0]
     o = k.workspace_size(n)
-    scratch = np.empty(o + GEO_SIZE + 8 + 9 * NODES + 2 * NODES * NODES)
+    scratch = np.empty(o + GEO_SIZE + 8 + 8 * NODES + NODES * NODES)
     rk_ws = window(scratch, 0, (o,))
     geo = window(scratch, o, (GEO_SIZE,))
     x = window(scratch, o + GEO_SIZE, (4,))
     xd = window(scratch, o + GEO_SIZE + 4, (4,))
     o += GEO_SIZE + 8                                    # then :func:`workspace`'s three arrays
-    ws = (window(scratch, o, (2, NODES)), window(scratch, o + 2 * NODES, (2, NODES, NODES)),
-          window(scratch, o + 2 * NODES + 2 * NODES * NODES, (7, NODES)))
+    ws = (window(scratch, o, (NODES,)), window(scratch, o + NODES, (NODES, NODES)),
+          window(scratch, o + NODES + NODES * NODES, (7, NODES)))
     y, v, act, tip = window(q_out, 0, (n,)), window(qd_out, 0, (n,)), unowned(actuators), unowned(tip_force)
     for i in range(n):
         y[i] = q[i]
