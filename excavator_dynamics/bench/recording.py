@@ -95,8 +95,9 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
     publication, every topic, no subscriber, hold fallback) without and with recording (``~/record``'s
     path: :meth:`ExcavatorSimNode.start_recording`, an MCAP file).
 
-    One node, ``pairs`` alternations of ``slice_s`` without and ``slice_s`` recording, so that both see the
-    machine loaded alike; starting and finishing a file (and the writer's last flush) fall outside the
+    One node, ``pairs`` alternations of ``slice_s`` without and ``slice_s`` recording, in ABBA order
+    (without-with, then with-without), so that both see the machine loaded alike and a drift of its speed
+    over the run (this VM's varies by a third over tens of seconds) cancels; starting and finishing a file (and the writer's last flush) fall outside the
     measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
     the slices of each), ``node_overhead_fraction``, ``node_overhead_median`` (of the pairs' overheads),
     ``publish_rate_hz_with`` (what the node kept up with while recording), ``node_writer_us_per_publication``
@@ -132,7 +133,14 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
         node.start_physics()
         measured(True)                      # the recorder's first start (imports, its encoder learning)
         writer.clear()
-        runs = [(measured(False), measured(True)) for _ in range(pairs)]
+        runs = []
+        for i in range(pairs):                # ABBA: a drift of the machine's speed over the run cancels
+            if i % 2 == 0:
+                without = measured(False)
+                runs.append((without, measured(True)))
+            else:
+                with_recording = measured(True)
+                runs.append((measured(False), with_recording))
     finally:
         _close_node(node, executor, spinner, context)
     share = {rec: sum(r[rec][0] for r in runs) / sum(r[rec][1] for r in runs) for rec in (False, True)}
@@ -153,9 +161,9 @@ def format_recording_bench(result: Mapping[str, float]) -> str:
     if 'node_overhead_fraction' in result:
         lines.append(f'recording on the node ({result["foundation"]} foundation, soil '
                      f'{result["soil_resistance"]}, 1 kHz physics, 250 Hz publication, real time; '
-                     f'{result["node_pairs"]} x {result["node_slice_s"]:g} s without / with, alternating): CPU '
+                     f'{result["node_pairs"]} x {result["node_slice_s"]:g} s without / with, ABBA): CPU '
                      f'{result["node_cpu_share_without"]:.3f} -> {result["node_cpu_share_with"]:.3f} cores, '
-                     f'+{100 * result["node_overhead_fraction"]:.1f} % (median of the pairs '
+                     f'{100 * result["node_overhead_fraction"]:+.1f} % (median of the pairs '
                      f'{100 * result["node_overhead_median"]:+.1f} %; target <= 10 %), '
                      f'{result["publish_rate_hz_with"]:.1f} Hz published while recording; the writer thread '
                      f'{result["node_writer_us_per_publication"]:.0f} us CPU a publication')
