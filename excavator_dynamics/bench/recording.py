@@ -97,7 +97,7 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
 
     One node, ``pairs`` alternations of ``slice_s`` without and ``slice_s`` recording, in ABBA order
     (without-with, then with-without), so that both see the machine loaded alike and a drift of its speed
-    over the run (this VM's varies by a third over tens of seconds) cancels; starting and finishing a file (and the writer's last flush) fall outside the
+    over the run (this VM's varies by up to 2x between slices of a few seconds) cancels; starting and finishing a file (and the writer's last flush) fall outside the
     measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
     the slices of each), ``node_overhead_fraction``, ``node_overhead_median`` (of the pairs' overheads),
     ``publish_rate_hz_with`` (what the node kept up with while recording), ``node_writer_us_per_publication``
