@@ -97,8 +97,8 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
 
     One node, ``pairs`` alternations of ``slice_s`` without and ``slice_s`` recording, in ABBA order
     (without-with, then with-without), so that both see the machine loaded alike and a drift of its speed
-    over the run (this VM's varies by up to 2x between slices of a few seconds) cancels; starting and finishing a file (and the writer's last flush) fall outside the
-    measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
+    over the run (this VM's varies by up to 2x between slices of a few seconds) cancels; starting and
+    finishing a file (and the writer's last flush) fall outside the measured slices. Returns ``node_cpu_share_without``, ``node_cpu_share_with`` (process CPU / wall over
     the slices of each), ``node_overhead_fraction``, ``node_overhead_median`` (of the pairs' overheads),
     ``publish_rate_hz_with`` (what the node kept up with while recording), ``node_writer_us_per_publication``
     (the recorder's writer thread in the slices: the part of the cost that the machine's noise does not
@@ -135,12 +135,8 @@ def bench_node_recording(slice_s: float = 2.5, *, pairs: int = 4, foundation: st
         writer.clear()
         runs = []
         for i in range(pairs):                # ABBA: a drift of the machine's speed over the run cancels
-            if i % 2 == 0:
-                without = measured(False)
-                runs.append((without, measured(True)))
-            else:
-                with_recording = measured(True)
-                runs.append((measured(False), with_recording))
+            slices = {record: measured(record) for record in ((False, True) if i % 2 == 0 else (True, False))}
+            runs.append((slices[False], slices[True]))
     finally:
         _close_node(node, executor, spinner, context)
     share = {rec: sum(r[rec][0] for r in runs) / sum(r[rec][1] for r in runs) for rec in (False, True)}

@@ -30,7 +30,6 @@ from excavator_dynamics.sim.simulator import Snapshot
 ENCODER_FRAMES = {'odom_frame_id': 'odom', 'base_frame_id': 'base_link', 'tip_frame_id': 'bucket_tip'}
 STATE_KEYS = ('joint_states', 'clock', 'cylinder_states', 'base_odom', 'bucket_tip_wrench', 'bucket_tip_pose',
               'payload_mass', 'cutting_depth')
-HYDRAULIC_KEYS = ('cylinder_pressures', 'pump_pressure', 'pump_flow')
 
 
 def _qos(topic: tp.Topic) -> QoSProfile:
@@ -85,8 +84,9 @@ class StatePublication:
         #: the number of :meth:`state` calls: each topic of :attr:`state_keys` is published once in each, so
         #: this is also the publication sequence number (from 1) of each one's last message
         self.count = 0
-        #: the topics :meth:`state` publishes, each once per call
-        self.state_keys = tuple(key for key in (*STATE_KEYS, *HYDRAULIC_KEYS) if key in self.publishers)
+        #: the topics :meth:`state` publishes, each once per call: STATE_KEYS and the actuation's own ones
+        circuit = tuple(t.key for t in tp.TOPICS if t.actuation == 'hydraulic')
+        self.state_keys = tuple(key for key in (*STATE_KEYS, *circuit) if key in self.publishers)
         self._js = topic_type('joint_states')()
         self._cs = topic_type('cylinder_states')()
         self._odom = topic_type('base_odom')()
