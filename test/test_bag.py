@@ -12,7 +12,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from excavator_dynamics import bag, cli
-from excavator_dynamics.dynamics.model import load_model
+from excavator_dynamics.dynamics.model import ExcavatorModel, load_model
 from excavator_dynamics.recording.fields import SIGNALS
 from excavator_dynamics.recording.reader import deserialize, read
 from excavator_dynamics.recording.recorder import Recorder
@@ -516,8 +516,10 @@ def test_simulate_and_the_node_write_the_same_contents(tmp_path, model):
 
 
 def test_recordings_from_before_the_cylinder_rename_still_load_and_replay(tmp_path):
-    old = load_model()
-    old.cylinder_names = ('boom', 'arm', 'bucket')     # what ~/cylinder_states carried before the rename
+    class BeforeTheRename(ExcavatorModel):
+        cylinder_names = ('boom', 'arm', 'bucket')     # what ~/cylinder_states carried before the rename
+
+    old = BeforeTheRename(load_model().params)
     path = tmp_path / 'old_names.mcap'
     snaps = record_varying_commands(path, old, steps=200)
     rec = bag.load(path)

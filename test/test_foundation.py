@@ -247,11 +247,9 @@ def test_tipping_payload_matches_the_rigid_footprints_statics(tmp_path, slew_rad
     assert 2000 < rigid < 8000
     chi = m.state_from_joints(joints)[2:5]
     for fraction in np.linspace(0.5, 0.98, 25):
-        m.set_payload(fraction * rigid, PAYLOAD_CENTRE_M)
-        chi = _stands(m, joints, chi)
+        chi = _stands(m.with_payload(fraction * rigid, PAYLOAD_CENTRE_M), joints, chi)
         assert chi is not None, f'tipped at {fraction:.2f} of the rigid footprint\'s payload'
-    m.set_payload(1.02 * rigid, PAYLOAD_CENTRE_M)
-    assert _stands(m, joints, chi) is None
+    assert _stands(m.with_payload(1.02 * rigid, PAYLOAD_CENTRE_M), joints, chi) is None
 
 
 def test_the_beds_stiffness_and_roll_and_pitch_moments_are_the_continuous_beds(deformable):

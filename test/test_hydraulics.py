@@ -292,8 +292,7 @@ def test_power_balance(params):
 
 
 def test_neutral_spools_hold_a_loaded_boom_with_only_leakage_drift(params):
-    model = load_model()
-    model.set_payload(1500.0, np.array([0.0, 0.5, -0.2]))
+    model = load_model().with_payload(1500.0, np.array([0.0, 0.5, -0.2]))
     sim = Simulator(model, actuation='hydraulic')
     sim.step(2000)
     s0 = sim.snapshot()

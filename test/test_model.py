@@ -10,7 +10,7 @@ from excavator_dynamics import load_model
 from excavator_dynamics.conventions import JOINT_AXES
 from excavator_dynamics.dynamics import kernel as k
 from excavator_dynamics.dynamics.integrators import integrate, rk4
-from excavator_dynamics.dynamics.model import without_damping
+from excavator_dynamics.dynamics.model import ModelData, without_damping
 
 
 @pytest.fixture(scope='module')
@@ -145,13 +145,38 @@ def test_cylinder_motion_is_the_lengths_and_their_rate(deformable):
         np.testing.assert_allclose(s_dot, deformable.cylinder_jacobian(q) @ qd, rtol=1e-14, atol=1e-15)
 
 
-def test_a_copy_carries_its_own_payload(rigid):
+def test_the_model_is_immutable_and_a_payload_makes_a_new_one(rigid):
     q = rigid.state_from_joints()
-    copy = rigid.copy()
-    copy.set_payload(800.0, np.array([0.0, 0.7, 0.1]))
+    loaded = rigid.with_payload(800.0, np.array([0.0, 0.7, 0.1]))
     assert rigid.payload_mass_kg == 0.0 and not np.any(rigid.payload_centre_m)
+    assert loaded.payload_mass_kg == 800.0 and list(loaded.payload_centre_m) == [0.0, 0.7, 0.1]
     np.testing.assert_array_equal(rigid.mass_matrix(q), load_model().mass_matrix(q))
-    assert not np.allclose(copy.mass_matrix(q), rigid.mass_matrix(q))
+    assert not np.allclose(loaded.mass_matrix(q), rigid.mass_matrix(q))
+    for name, value in (('foundation', 'deformable'), ('payload_mass_kg', 1.0), ('params', None)):
+        with pytest.raises(AttributeError, match=f"immutable: cannot set '{name}'"):
+            setattr(rigid, name, value)
+    for array in (rigid.joint_limits_rad, loaded.payload_centre_m):
+        with pytest.raises(ValueError, match='read-only'):
+            array[0] = 0.0
+    with pytest.raises(ValueError, match='mass_kg must be finite'):
+        rigid.with_payload(-1.0)
+    with pytest.raises(ValueError, match='centre_m must be 3 finite numbers'):
+        rigid.with_payload(1.0, [0.0, 1.0])
+
+
+def test_model_data_holds_the_payload_beside_the_model(rigid):
+    """ModelData (MuJoCo's MjData beside MjModel): the payload changes it, never the model."""
+    q = rigid.state_from_joints()
+    data = ModelData(rigid)
+    data.set_payload(800.0, np.array([0.0, 0.7, 0.1]))
+    expected = rigid.with_payload(800.0, np.array([0.0, 0.7, 0.1])).mass_matrix(q)
+    np.testing.assert_array_equal(data.loaded.mass_matrix(q), expected)
+    np.testing.assert_array_equal(data.snapshot().mass_matrix(q), expected)
+    np.testing.assert_array_equal(rigid.mass_matrix(q), load_model().mass_matrix(q))
+    snap = data.snapshot()
+    data.set_payload(0.0)
+    np.testing.assert_array_equal(snap.mass_matrix(q), expected)                 # a snapshot keeps its payload
+    np.testing.assert_allclose(data.loaded.mass_matrix(q), rigid.mass_matrix(q), rtol=1e-12)
 
 
 def test_cylinder_power_equals_generalized_power(deformable):
@@ -223,8 +248,7 @@ def test_payload_adds_its_weight_to_the_holding_forces():
     model = load_model()
     q = model.state_from_joints()
     _, empty = model.static_actuator_forces(q)
-    model.set_payload(800.0, np.array([0.0, 0.7, 0.1]))
-    _, full = model.static_actuator_forces(q)
+    _, full = model.with_payload(800.0, np.array([0.0, 0.7, 0.1])).static_actuator_forces(q)
     torque = model.generalized_actuator_forces(q, 0.0, full - empty)
     # the extra joint torques balance the payload's weight through the Jacobian of its point
     centre_world_jac = np.empty((3, 4))
@@ -237,8 +261,9 @@ def test_payload_adds_its_weight_to_the_holding_forces():
                                   - (pm.origin_m + pm.rotation @ [0, 0.7, 0.1])) / (2 * h)
     expected = -centre_world_jac.T @ np.array([0.0, 0.0, -800.0 * model.params.gravity_m_s2])
     np.testing.assert_allclose(torque[1:], expected[1:], rtol=1e-6)
-    model.set_payload(0.0)
-    np.testing.assert_allclose(model.static_actuator_forces(q)[1], empty, rtol=1e-12)
+    np.testing.assert_array_equal(model.static_actuator_forces(q)[1], empty)      # the model itself: unchanged
+    np.testing.assert_allclose(model.with_payload(800.0).with_payload(0.0).static_actuator_forces(q)[1], empty,
+                               rtol=1e-12)
 
 
 def test_rk4_converges_at_fourth_order(rigid):

@@ -91,7 +91,7 @@ def test_snapshot_of_a_moving_digging_machine_agrees_with_the_models_calls(model
     snap, q, qd = sim.snapshot(), sim.q, sim.qd
     assert np.abs(qd).max() > 0.01 and np.abs(sim._tip_force).max() > 100.0      # moving, cutting
     j, close = model.joint_index, lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
-    m = sim.model                                                                # the payload is in it
+    m = sim.data.snapshot()                                                      # the payload is in it
     tip, tip_v, rot = m.bucket_tip(q, qd)
     s, sdot = m.cylinder_motion(q, qd)
     chassis = m.body_poses(q)[0]
@@ -169,7 +169,7 @@ def _run(sims, steps=400):
     for _ in range(steps):
         for sim, states in zip(sims, out, strict=True):
             sim.step()
-            states.append((sim.q.copy(), sim.qd.copy(), sim.model.payload_mass_kg))
+            states.append((sim.q.copy(), sim.qd.copy(), sim.data.payload_mass_kg))
     return out
 
 
@@ -184,9 +184,9 @@ def test_soil_steps_in_one_compiled_call_equal_single_steps(model, batch):
         batched.step(batch)
         assert np.array_equal(single.q, batched.q) and np.array_equal(single.qd, batched.qd)
         assert np.array_equal(single._tip_force, batched._tip_force)
-        assert single.model.payload_mass_kg == batched.model.payload_mass_kg
-    assert single.model.payload_mass_kg > 1.0          # the bucket filled: its mass changed many times
-    assert np.array_equal(single.model.bound_parameters, batched.model.bound_parameters)
+        assert single.data.payload_mass_kg == batched.data.payload_mass_kg
+    assert single.data.payload_mass_kg > 1.0          # the bucket filled: its mass changed many times
+    assert np.array_equal(single.data.loaded.bound_parameters, batched.data.loaded.bound_parameters)
     assert np.array_equal(single.soil.terrain.heights, batched.soil.terrain.heights)
     assert single.soil.payload_mass_kg == batched.soil.payload_mass_kg
     snap_a, snap_b = single.snapshot(), batched.snapshot()

@@ -180,7 +180,7 @@ def dig_cell(model, preset: str, parameters: dict, depth_m: float, fill_m3: floa
                                        'terrain': {'height_m': float(pos[2] + depth_m)}})
     sim = Simulator(model, soil=soil, actuation='hydraulic', initial_joint_positions=q)
     soil._state[0] = fill_m3                                           # the soil in the bucket (payload)
-    sim.model.set_payload(soil.payload_mass_kg, soil.payload_centre_m)
+    sim.data.set_payload(soil.payload_mass_kg, soil.payload_centre_m)
     slew, forces = sim.holding_command()                               # the chambers at the pressures that
     sim.hydraulics.hold(np.r_[slew, forces])                           # hold the pose with the payload (as
     sim._actuators[:] = sim.hydraulics.forces(np.zeros(4))             # Simulator.reset does without it)

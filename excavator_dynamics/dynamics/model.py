@@ -46,6 +46,11 @@ _NO_FORCE.setflags(write=False)
 _ARRAY = np.ndarray
 
 
+def _read_only(x: np.ndarray) -> np.ndarray:
+    x.setflags(write=False)
+    return x
+
+
 def _vec(x: np.ndarray) -> np.ndarray:
     """x as an array for the compiled entries: an ndarray as it is (they take any layout), else float64."""
     return x if type(x) is _ARRAY else np.asarray(x, dtype=float)
@@ -80,7 +85,16 @@ class PointMotions(NamedTuple):
 
 
 class ExcavatorModel:
-    """The multibody model: V0 chassis, V1 platform, V2 boom, V3 arm, V4 bucket (Section 2)."""
+    """The multibody model: V0 chassis, V1 platform, V2 boom, V3 arm, V4 bucket (Section 2).
+
+    Immutable, as MuJoCo's ``MjModel`` is meant to be: its attributes cannot be set, and a model with soil in
+    the bucket is a new model (:meth:`with_payload`). What changes while a machine is simulated (the payload
+    the soil puts in the bucket, with the bucket's mass properties) is the simulator's, in a
+    :class:`ModelData` beside the model (``Simulator.data``), as ``MjData`` is beside ``MjModel``.
+    """
+
+    joint_names: tuple[str, ...] = JOINT_NAMES
+    cylinder_names: tuple[str, ...] = CYLINDER_NAMES
 
     def __init__(self, params: ModelParameters, *, foundation: str = 'rigid',
                  soil_foundation: str = 'winkler') -> None:
@@ -93,8 +107,6 @@ class ExcavatorModel:
         self.foundation = foundation
         self.soil_foundation = soil_foundation
         self.dof = 4 if foundation == 'rigid' else 10
-        self.joint_names = JOINT_NAMES
-        self.cylinder_names = CYLINDER_NAMES
         self.coordinate_names = JOINT_NAMES if foundation == 'rigid' else BASE_COORDINATE_NAMES + JOINT_NAMES
         self.joint_index = slice(self.dof - 4, self.dof)
         self._mode = k.RIGID if foundation == 'rigid' else (k.WINKLER if soil_foundation == 'winkler'
@@ -103,11 +115,19 @@ class ExcavatorModel:
         self._inertia = params.inertia_kg_m2.copy()
         self._com = params.com_m.copy()
         self.payload_mass_kg = 0.0
-        self.payload_centre_m = np.zeros(3)
-        self.joint_limits_rad = joint_limits(params)
+        self.payload_centre_m = _read_only(np.zeros(3))
+        self.joint_limits_rad = _read_only(joint_limits(params))
         self._stop_q, self._stop_k, self._stop_c = end_stops(params, self.joint_limits_rad)
         self._args: tuple = ()
         self._pack()
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if self.__dict__.get('_frozen'):
+            raise AttributeError(f'ExcavatorModel is immutable: cannot set {name!r} (soil in the bucket: '
+                                 f'model.with_payload(mass_kg, centre_m); other parameters: a new model from '
+                                 f'dataclasses.replace(model.params, ...))')
+        object.__setattr__(self, name, value)
 
     # -- parameters handed to the kernels ------------------------------------------------------------
     def _pack(self) -> None:
@@ -118,8 +138,8 @@ class ExcavatorModel:
                 f.contact_stiffness_n_m, f.contact_damping_n_s_m, f.ground_height_m,
                 f.grip, f.linear_stiffness, f.linear_damping)
         # one array for the compiled entries (packing.py); the body arrays become views into it
-        self._bound, self._args = bind(args)
-        self._mass, self._inertia, self._com = self._args[2], self._args[3], self._args[5]
+        bound, views = bind(args)
+        vars(self).update(_bound=bound, _args=views, _mass=views[2], _inertia=views[3], _com=views[5])
 
     @property
     def bound_parameters(self) -> np.ndarray:
@@ -132,25 +152,26 @@ class ExcavatorModel:
         """The model's parameters as a flat tuple of arrays (``packing.unpack`` of :attr:`bound_parameters`)."""
         return self._args
 
-    def copy(self) -> ExcavatorModel:
-        """An independent model: the same (immutable) parameters, mass properties of its own, so that its
-        payload can change without touching this one (each Simulator steps a copy)."""
+    def with_payload(self, mass_kg: float, centre_m: np.ndarray | None = None) -> ExcavatorModel:
+        """This model with soil in the bucket: a point mass (kg) at centre_m (bucket frame, from O4, m; default
+        O4) added to V4 (13). A new model; this one is unchanged."""
         new = copy.copy(self)
-        new._mass, new._inertia, new._com = self._mass.copy(), self._inertia.copy(), self._com.copy()
-        new.payload_centre_m = self.payload_centre_m.copy()
-        new._pack()
+        new._pack()                           # arrays of its own
+        new._load(mass_kg, centre_m)
         return new
 
-    def set_payload(self, mass_kg: float, centre_m: np.ndarray | None = None) -> None:
-        """Soil in the bucket: a point mass (kg) at centre_m (bucket frame, from O4, m) added to V4 (13)."""
+    def _load(self, mass_kg: float, centre_m: np.ndarray | None) -> None:
+        """Re-form the bucket's mass properties for a payload, in place: only for a model just made
+        (:meth:`with_payload`) or a :class:`ModelData`'s own."""
         if not (np.isfinite(mass_kg) and mass_kg >= 0.0):
-            raise ValueError(f'set_payload: mass_kg must be finite and >= 0, got {mass_kg}')
-        centre = np.zeros(3) if centre_m is None else np.asarray(centre_m, dtype=float)
+            raise ValueError(f'with_payload: mass_kg must be finite and >= 0, got {mass_kg}')
+        centre = np.zeros(3) if centre_m is None else np.array(centre_m, dtype=float)
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            raise ValueError(f'with_payload: centre_m must be 3 finite numbers (m, bucket frame), got {centre_m!r}')
         p = self.params
         k.add_point_mass(self._mass, self._com, self._inertia, 4, p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4],
                          float(mass_kg), centre)
-        self.payload_mass_kg = float(mass_kg)
-        self.payload_centre_m = centre
+        vars(self).update(payload_mass_kg=float(mass_kg), payload_centre_m=_read_only(centre))
 
     # -- geometry --------------------------------------------------------------------------------------
     def _joints(self, q: np.ndarray) -> np.ndarray:
@@ -386,6 +407,38 @@ class ExcavatorModel:
         from .urdf import model_to_urdf
         return model_to_urdf(self.params, self._mass, self._com, self._inertia, self.joint_limits_rad,
                              extra_frames=extra_frames)
+
+
+class ModelData:
+    """What changes as a model is simulated, kept beside the immutable model (MuJoCo's ``MjData`` beside its
+    ``MjModel``): the soil in the bucket and the bucket's mass properties with it.
+
+    :attr:`loaded` is a model of its own whose parameter array follows the payload in place (the soil's
+    compiled step rewrites the bucket's mass, centre and inertia in it): evaluate with it, don't keep it;
+    :meth:`snapshot` gives an immutable model with the payload of now.
+    """
+
+    def __init__(self, model: ExcavatorModel) -> None:
+        self.model = model
+        self.loaded = model.with_payload(model.payload_mass_kg, model.payload_centre_m)
+
+    @property
+    def payload_mass_kg(self) -> float:
+        """The soil in the bucket (kg)."""
+        return self.loaded.payload_mass_kg
+
+    @property
+    def payload_centre_m(self) -> np.ndarray:
+        """Its mass centre (3,), bucket frame, from O4 (m)."""
+        return self.loaded.payload_centre_m
+
+    def set_payload(self, mass_kg: float, centre_m: np.ndarray | None = None) -> None:
+        """Put mass_kg (kg) of soil in the bucket, its centre at centre_m (bucket frame, from O4, m)."""
+        self.loaded._load(mass_kg, centre_m)
+
+    def snapshot(self) -> ExcavatorModel:
+        """The model with the payload of now, immutable (``model.with_payload(...)``)."""
+        return self.model.with_payload(self.payload_mass_kg, self.payload_centre_m)
 
 
 def load_model(path: str | os.PathLike[str] | None = None, *, machine: str | None = None,

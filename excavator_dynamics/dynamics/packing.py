@@ -5,8 +5,8 @@ as a struct of a dozen fields: a call with the model's 21 parameter arrays costs
 evaluates. :func:`bind` packs them into one array (a header of offsets and shapes, then the data); the
 compiled entries (bound.py) and the kernels' evaluations (kernel.py) take that array and unpack the
 parameters in compiled code as unowned views (views.py). The model keeps its mass, mass centres and
-inertias as views into the bound array, so that a payload change (``ExcavatorModel.set_payload``) reaches
-the kernels without packing again.
+inertias as views into the bound array, so that a payload change (``ModelData.set_payload``, the soil's
+compiled step) reaches the kernels without packing again.
 """
 from __future__ import annotations
 

@@ -71,8 +71,8 @@ def initial_state_info(sim: Simulator, *, time_s: float | None = None, sensors: 
     info = {k: v for k, v in run_info(sim).items() if k in INITIAL_STATE_KEYS}
     if time_s is not None:
         info['initial_time_s'] = json.dumps(float(time_s))
-    info['payload_mass_kg'] = json.dumps(float(sim.model.payload_mass_kg))
-    info['payload_centre_m'] = json.dumps([float(v) for v in sim.model.payload_centre_m])
+    info['payload_mass_kg'] = json.dumps(float(sim.data.payload_mass_kg))
+    info['payload_centre_m'] = json.dumps([float(v) for v in sim.data.payload_centre_m])
     if sim.hydraulics is not None:
         info['initial_hydraulic_state'] = json.dumps([float(v) for v in sim.hydraulics.state])
     if sensors is not None:
@@ -110,7 +110,7 @@ def make_simulator(info: Mapping[str, Any]) -> Simulator:
     """
     model = recorded_model(info)
     if info.get('payload_mass_kg'):
-        model.set_payload(float(info['payload_mass_kg']), np.asarray(info.get('payload_centre_m', [0, 0, 0])))
+        model = model.with_payload(float(info['payload_mass_kg']), np.asarray(info.get('payload_centre_m', [0, 0, 0])))
     q0 = np.asarray(info['initial_q'], dtype=float)
     qd0 = np.asarray(info.get('initial_qd', np.zeros(model.dof)), dtype=float)
     soil = None if info.get('soil') is None else SoilModel(info['soil'])

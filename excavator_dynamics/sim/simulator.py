@@ -12,7 +12,7 @@ import numpy as np
 
 from ..conventions import ACTUATIONS, R_REP_PAPER
 from ..dynamics import kernel as k
-from ..dynamics.model import ExcavatorModel
+from ..dynamics.model import ExcavatorModel, ModelData
 from ..dynamics.packing import unpack
 from ..dynamics.views import keep_alive, unowned, window
 from ..hydraulics import HydraulicCircuit, HydraulicParameters, parse_hydraulics, require_stable
@@ -32,7 +32,7 @@ class SoilCoupling(Protocol):
     def resistance_force_n(self, time_s: float, tip_position_m: np.ndarray, tip_velocity_m_s: np.ndarray,
                            bucket_rotation: np.ndarray) -> np.ndarray: ...
 
-    def steps_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
+    def steps_with(self, data: ModelData, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
                    first_step: int, actuators: np.ndarray,
                    tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
@@ -159,12 +159,13 @@ def _outputs_kernel(bound, q, qd, actuators, tip_force, out):
 class Simulator:
     """Fixed-step simulation of an :class:`ExcavatorModel` driven by actuator commands.
 
-    The Simulator steps its own copy of the model (:attr:`model`, ``model.copy()``): the payload the soil
-    puts in the bucket changes that copy only, so Simulators made from one model never disturb each other
-    (nor the model given).
+    :attr:`model` is the model given (immutable, shared freely); what the soil changes as it fills the
+    bucket (the payload and the bucket's mass properties with it) is this simulator's, in :attr:`data`
+    (``ExcavatorModel`` and ``ModelData``, as MuJoCo's ``MjModel`` and ``MjData``): Simulators made from one
+    model never disturb each other. ``data.snapshot()`` is the model with the payload of now.
 
     Args:
-        model: the model (rigid or deformable foundation), copied.
+        model: the model (rigid or deformable foundation); its payload is the initial one without soil.
         rate_hz: the physics rate; each step is one RK4 step of 1/rate_hz s.
         initial_joint_positions: (4,) rad; default the model file's `initial_joint_positions_rad`.
         soil: a soil model giving the digging resistance and the payload, or None (free air).
@@ -183,13 +184,14 @@ class Simulator:
         self.actuation = actuation
         self.hydraulics = (HydraulicCircuit(hydraulics if hydraulics is not None else parse_hydraulics(model.params))
                            if actuation == 'hydraulic' else None)
-        self.model = model.copy()
+        self.model = model
+        self.data = ModelData(model)
         self.rate_hz = float(rate_hz)
         self.dt_s = 1.0 / self.rate_hz
         self.soil = soil
         self._q0 = self.model.state_from_joints(initial_joint_positions)
         if self.hydraulics is not None:
-            require_stable(self.model, self.hydraulics.params, self._q0, rate_hz=self.rate_hz)
+            require_stable(self.data.loaded, self.hydraulics.params, self._q0, rate_hz=self.rate_hz)
         self._actuators = np.zeros(4)
         self._tip_force = np.zeros(3)
         self.reset()
@@ -205,7 +207,7 @@ class Simulator:
         self._tip_force = np.zeros(3)
         if self.soil is not None:
             self.soil.reset()
-            self.model.set_payload(self.soil.payload_mass_kg, self.soil.payload_centre_m)
+            self.data.set_payload(self.soil.payload_mass_kg, self.soil.payload_centre_m)
             pos, vel, rot = self.model.bucket_tip(self.q, self.qd)
             self._tip_force = np.asarray(self.soil.resistance_force_n(0.0, pos, vel, rot), dtype=float)
         slew, forces = self.holding_command()
@@ -268,12 +270,12 @@ class Simulator:
 
     def holding_command(self) -> tuple[float, np.ndarray]:
         """The slew torque and cylinder forces that hold the current pose at rest (gravity, soil, payload)."""
-        return self.model.static_actuator_forces(self.q)
+        return self.data.loaded.static_actuator_forces(self.q)
 
     # -- stepping -------------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance n physics steps of fixed RK4 with the current command."""
-        m = self.model
+        m = self.data.loaded
         hyd = self.hydraulics
         if self.soil is None and hyd is not None:
             q, qd = np.empty_like(self.q), np.empty_like(self.qd)
@@ -289,13 +291,13 @@ class Simulator:
         # the resistance at a step's start state is held over the step; steps_with() advances the soil at
         # the step's end state, leaves the next step's resistance in self._tip_force and the payload in m
         if hyd is None:
-            self.q, self.qd = self.soil.steps_with(m, self.q, self.qd, self.dt_s, n, self.step_count,
+            self.q, self.qd = self.soil.steps_with(self.data, self.q, self.qd, self.dt_s, n, self.step_count,
                                                    self._actuators, self._tip_force)
             self.step_count += n
             return
         for _ in range(n):
             hyd.update(self.q, self.qd, self.dt_s, self._actuators, m)
-            self.q, self.qd = self.soil.steps_with(m, self.q, self.qd, self.dt_s, 1, self.step_count,
+            self.q, self.qd = self.soil.steps_with(self.data, self.q, self.qd, self.dt_s, 1, self.step_count,
                                                    self._actuators, self._tip_force)
             self.step_count += 1
 
@@ -306,7 +308,7 @@ class Simulator:
     def snapshot(self) -> Snapshot:
         """A copy of the current outputs, in REP 103 frames (the state's in one compiled call)."""
         values = np.empty(_OUTPUT_SIZE + 2)         # SNAPSHOT_NUMBERS
-        _outputs_kernel(self.model.bound_parameters, self.q, self.qd, self._actuators, self._tip_force, values)
+        _outputs_kernel(self.data.loaded.bound_parameters, self.q, self.qd, self._actuators, self._tip_force, values)
         soil = self.soil
         if soil is not None:
             values[_OUTPUT_SIZE] = soil.cutting_depth_m
@@ -321,7 +323,7 @@ class Simulator:
         """qdd (n,) at the current state under the held actuator forces and digging resistance: the
         accelerations the next step starts from (what an IMU at this instant feels)."""
         a = self._actuators
-        return self.model.actuator_accelerations(self.q, self.qd, float(a[0]), a[1:], self._tip_force)
+        return self.data.loaded.actuator_accelerations(self.q, self.qd, float(a[0]), a[1:], self._tip_force)
 
     def sensor_inputs(self, *, accelerations: bool = True) -> SensorInputs:
         """What the sensors (excavator_dynamics.sensors) read now: the state, its accelerations (skipped,

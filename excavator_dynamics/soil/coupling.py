@@ -93,7 +93,7 @@ from .stall import STAGE_SIZE, _soil_rk4_step
 from .terrain import Terrain
 
 if TYPE_CHECKING:
-    from ..dynamics.model import ExcavatorModel
+    from ..dynamics.model import ExcavatorModel, ModelData
 
 
 #: The bucket's mass in the dynamics follows the soil in it in steps of this much (kg): a cut adds grams a
@@ -162,7 +162,7 @@ class SoilModel:
     """Terrain, digging resistance at K and the soil in the bucket, stepped with the dynamics.
 
     The simulator calls :meth:`steps_with` for its steps (the machine's steps, :meth:`advance` and the
-    payload's ``model.set_payload`` in one compiled call).
+    payload's ``ModelData.set_payload`` in one compiled call).
     """
 
     def __init__(self, config: Mapping[str, Any] | None = None, *, where: str = 'soil') -> None:
@@ -269,7 +269,7 @@ class SoilModel:
 
     @property
     def payload_mass_kg(self) -> float:
-        """Mass of the soil in the bucket (kg), for ``model.set_payload``."""
+        """Mass of the soil in the bucket (kg), for ``ModelData.set_payload``."""
         return float(self._state[_S_PAYLOAD]) * self.soil.density_kg_m3
 
     @property
@@ -389,14 +389,14 @@ class SoilModel:
             self._out,
         )
 
-    def steps_with(self, model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
+    def steps_with(self, data: ModelData, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
                    first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``steps`` physics steps of `model` coupled to the soil in one compiled call (the simulator's
-        path): each an RK4 step with the set-valued resistance decided at its start and held over it (the
-        tip sticks while the soil can hold what pushes it, slides against F_w otherwise: :mod:`.stall`), the
-        edge cutting or the bucket dumping at the step's start state; the last step's force is left in
-        `tip_force_n` (updated in place); the bucket's payload in `model` follows the soil in steps of
-        PAYLOAD_RESOLUTION_KG (``model.set_payload``). The same to the last bit as ``steps`` calls with
+        """``steps`` physics steps of `data`'s model with its payload (``data.loaded``) coupled to the soil in one
+        compiled call (the simulator's path): each an RK4 step with the set-valued resistance decided at its
+        start and held over it (the tip sticks while the soil can hold what pushes it, slides against F_w
+        otherwise: :mod:`.stall`), the edge cutting or the bucket dumping at the step's start state; the last
+        step's force is left in `tip_force_n` (updated in place); the bucket's payload in `data` follows the soil in steps of
+        PAYLOAD_RESOLUTION_KG (``data.set_payload``). The same to the last bit as ``steps`` calls with
         ``steps=1``.
 
         Args:
@@ -406,13 +406,13 @@ class SoilModel:
         Returns:
             (q, qd) after the steps.
         """
-        p = model.params
+        p = data.model.params
         q, qd, payload = _coupled_steps_kernel(
             q, qd, dt_s, steps, first_step, actuators, tip_force_n, self.terrain.heights, self._prm, self._state,
-            self._out, model.bound_parameters, self._density, self.payload_centre_m,
-            (p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4]), model.payload_mass_kg)
-        if payload != model.payload_mass_kg:    # the kernel re-formed the inertia: the model's record of it
-            model.set_payload(payload, self.payload_centre_m)
+            self._out, data.loaded.bound_parameters, self._density, self.payload_centre_m,
+            (p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4]), data.payload_mass_kg)
+        if payload != data.payload_mass_kg:    # the kernel re-formed the inertia: the data's record of it
+            data.set_payload(payload, self.payload_centre_m)
         return q, qd
 
 
