@@ -40,6 +40,12 @@ ACTUATIONS = ('force', 'hydraulic')
 #: joints' (as ``joint_states`` and ``~/cylinder_pressures``). Recordings of format version 1 carry
 #: ``~/valve_commands`` as boom, arm, bucket, slew; ``bag.load`` puts them in this order.
 VALVE_COMMAND_NAMES = JOINT_NAMES
+#: The node's ``command_timeout_policy`` (``CommandPolicy``): hold the pose where the timeout struck, or zero forces.
+TIMEOUT_POLICIES = ('hold', 'zero')
+#: The node's ``divergence_policy`` (``SteppedSimulation``): back to the initial state and hold, or stop stepping.
+DIVERGENCE_POLICIES = ('reset', 'pause')
+#: The GNSS receiver's fix status (the node's ``gnss_fix_status``, ``SensorSuite.set_fix_status``).
+FIX_STATUSES = ('fix', 'float', 'none')
 #: The chambers of ``~/cylinder_pressures``: a (cap side, motor port a) and b (rod side, port b) of each function.
 CHAMBER_NAMES = ('slew_motor_a', 'slew_motor_b', 'boom_cylinder_a', 'boom_cylinder_b', 'arm_cylinder_a',
                  'arm_cylinder_b', 'bucket_cylinder_a', 'bucket_cylinder_b')

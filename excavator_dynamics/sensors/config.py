@@ -28,7 +28,6 @@ G0 = 9.80665
 IMU_BODIES = ('platform', 'boom', 'arm', 'bucket')
 BODY_INDEX = {'chassis': 0, 'platform': 1, 'boom': 2, 'arm': 3, 'bucket': 4}
 GNSS_ANTENNAS = ('antenna1', 'antenna2')
-FIX_STATUSES = ('fix', 'float', 'none')
 
 #: Named IMU classes: the gyroscope's and the accelerometer's figures in SI (AxisErrors), and where they are
 #: from. Each figure is either the datasheet's or marked as assumed in ``notes``.

@@ -17,11 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..conventions import DIVERGENCE_POLICIES, TIMEOUT_POLICIES  # noqa: F401  (spelled out in conventions)
 from ..dynamics.kernel import njit
 from .simulator import Simulator
-
-TIMEOUT_POLICIES = ('hold', 'zero')
-DIVERGENCE_POLICIES = ('reset', 'pause')
 
 #: ``on_applied(step, slew_torque_nm, cylinder_forces_n)``: told of every command handed to the simulator.
 AppliedHook = Callable[[int, float, np.ndarray], None]
