@@ -6,6 +6,12 @@ site_name: excavator_dynamics
 site_description: Hydraulic excavator dynamics (Kane's equations, Šalinić et al. 2014) and its ROS 2 simulator node
 docs_dir: docs
 strict: true
+# docs/hooks/tables.py replaces `<!-- table: NAME -->` markers with the parameter and topic tables, generated
+# from the code's one source (ros/parameter_table.py, recording/topics.py); imports no ROS, compiles nothing.
+hooks:
+  - docs/hooks/tables.py
+exclude_docs: |
+  hooks/
 theme:
   name: material
   features:

@@ -111,16 +111,6 @@ def test_bad_foundation_name():
         load_model(foundation='soft')
 
 
-def test_the_parameter_table_lists_each_choice_as_conventions_spells_it():
-    """The node's parameter table (docs/node.md) offers exactly the choices of conventions.py, in its order."""
-    from excavator_dynamics.conventions import FOUNDATIONS, MACHINE_NAMES, SOIL_FOUNDATIONS, SOIL_RESISTANCES
-
-    table = (Path(__file__).resolve().parents[1] / 'docs' / 'node.md').read_text()
-    for name, choices in (('machine', MACHINE_NAMES), ('foundation', FOUNDATIONS),
-                          ('soil_foundation', SOIL_FOUNDATIONS), ('soil_resistance', SOIL_RESISTANCES)):
-        row = re.search(rf'^\| `{name}` \|[^|]*\|[^|]*\| ([^|]*(?:\\\|[^|]*)*) \|', table, re.M)
-        assert row is not None, name
-        assert [c.strip() for c in row.group(1).split('\\|')] == list(choices), name
 def _box_moments(mass_kg: float, a_m: float, b_m: float, c_m: float) -> np.ndarray:
     """Principal moments of a solid box a (xi) x b (eta) x c (zeta) about its centre."""
     return mass_kg / 12.0 * np.array([b_m**2 + c_m**2, a_m**2 + c_m**2, a_m**2 + b_m**2])
