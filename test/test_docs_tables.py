@@ -44,7 +44,7 @@ def _rows(markdown: str, first_column: str) -> list[list[str]]:
 
 def test_the_node_page_tables_every_parameter_from_the_paramspec_table():
     page = _render(_hook(), 'node.md')
-    assert '<!-- table:' not in page
+    assert not _hook().MARKER.search(page)
     rows = {row[0]: row for row in _rows(page, 'parameter')}
     assert list(rows) == [f'`{p.name}`' for p in PARAMETERS]          # every one, in the node's order
     for p in PARAMETERS:
@@ -90,7 +90,7 @@ spec.loader.exec_module(hook)
 for path in sorted(Path({str(ROOT / 'docs')!r}).glob('*.md')):
     page = SimpleNamespace(file=SimpleNamespace(src_path=path.name))
     out = hook.on_page_markdown(path.read_text(), page=page, config={{}}, files=[])
-    assert '<!-- table:' not in out, path
+    assert not hook.MARKER.search(out), path
 loaded = [m for m in ('rclpy', 'numba', 'scipy') if sys.modules.get(m) is not None]
 assert not loaded, loaded
 '''

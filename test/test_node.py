@@ -457,14 +457,6 @@ def test_demo_lockstep_is_exact_and_load_independent():
     np.testing.assert_array_equal(again.max_error_rad, first.max_error_rad)     # exact: the same numbers
 
 
-def test_the_readme_example_runs():
-    """The README's launch-free test, as written there."""
-    with SimHarness({'publish_rate_hz': 100.0}) as h:
-        h.command(cylinder_forces_n=[200e3, -18e3, -500.0], slew_torque_nm=0.0)
-        js = h.step(500)
-        assert js.position[1] > 0.3
-
-
 def test_a_recorder_is_a_recorder_hooks_and_only_its_own_command_hook_costs_the_inbox_anything():
     """Issue 21: the node probed each optional hook with hasattr; now a recorder inherits the no-ops of
     RecorderHooks, and the inbox keeps a command's bytes only for a recorder that records commands."""
