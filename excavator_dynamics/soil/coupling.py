@@ -392,12 +392,11 @@ class SoilModel:
     def steps_with(self, data: ModelData, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
                    first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``steps`` physics steps of `data`'s model with its payload (``data.loaded``) coupled to the soil in one
-        compiled call (the simulator's path): each an RK4 step with the set-valued resistance decided at its
-        start and held over it (the tip sticks while the soil can hold what pushes it, slides against F_w
-        otherwise: :mod:`.stall`), the edge cutting or the bucket dumping at the step's start state; the last
-        step's force is left in `tip_force_n` (updated in place); the bucket's payload in `data` follows the soil in steps of
-        PAYLOAD_RESOLUTION_KG (``data.set_payload``). The same to the last bit as ``steps`` calls with
-        ``steps=1``.
+        compiled call (the simulator's path): each an RK4 step with the set-valued resistance decided at its start
+        and held over it (the tip sticks while the soil can hold what pushes it, slides against F_w otherwise:
+        :mod:`.stall`), the edge cutting or the bucket dumping at the step's start state; the last step's force is
+        left in `tip_force_n` (updated in place); the bucket's payload in `data` follows the soil in steps of
+        PAYLOAD_RESOLUTION_KG (``data.set_payload``). The same to the last bit as ``steps`` calls with ``steps=1``.
 
         Args:
             first_step: the steps done before these (step i starts at (first_step + i) dt_s: the ``paper``
