@@ -258,3 +258,15 @@ def test_hold_stops_a_trajectory_or_a_velocity_command_where_the_reference_is_or
     np.testing.assert_array_equal(f.sample(2.4, Q0, Z).positions_rad, pose)
     with pytest.raises(TrajectoryError, match='hold: 3 values'):
         f.hold([0.0, 0.1, 0.2])
+
+
+def test_the_control_bench_times_both_laws_over_the_cycle():
+    """``excavator bench``'s control line (issue 22): the commander's and the controller's cost a sample, each
+    law alone and with its messages, beside pin.aba. Figures, not a timed test: they must exist and add up."""
+    from excavator_dynamics.bench.control import SAMPLE_RATE_HZ, bench_control, format_control_bench
+    r = bench_control()
+    assert r['samples'] == pytest.approx(REFERENCE.duration_s * SAMPLE_RATE_HZ, abs=1)
+    for who in ('commander', 'controller', 'controller_hydraulic'):
+        assert 0.0 < r[f'{who}_law_us'] < r[f'{who}_us'], who        # the messages cost something on top
+    text = format_control_bench(r)
+    assert len(text.splitlines()) == 4 and 'no ROS message classes' not in text
