@@ -67,6 +67,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.node:
         print(bench.format_node_bench(bench.bench_node(args.duration_s, foundation=args.foundation)))
         print(bench.format_recording_bench(bench.bench_node_recording(foundation=args.foundation)))
+        print(bench.format_sensor_bench(bench.bench_node_sensors(foundation=args.foundation)))
         return 0
     bench.main(rate_hz=args.rate_hz, threads=args.threads)
     return 0

@@ -21,14 +21,15 @@ from .dynamics import (
     step_timers,
 )
 from .flood import bench_flood, flood_commands, format_flood_bench
-from .node import bench_node, bench_simulator_loop, format_node_bench
+from .node import bench_node, bench_node_sensors, bench_simulator_loop, format_node_bench, format_sensor_bench
 from .recording import bench_node_recording, bench_recording, format_recording_bench
 
-__all__ = ['bench_control', 'bench_flood', 'bench_hydraulics', 'bench_node', 'bench_node_recording', 'bench_pinocchio',
-           'bench_recording', 'bench_simulator_loop', 'bench_soil_coupling', 'call_timers',
-           'dynamics_table', 'flood_commands', 'format_control_bench', 'format_flood_bench',
-           'format_hydraulics_bench', 'format_node_bench', 'format_recording_bench', 'format_table', 'main',
-           'mujoco_timers', 'pinocchio_timer', 'rollout_timer', 'step_timers']
+__all__ = ['bench_control', 'bench_flood', 'bench_hydraulics', 'bench_node', 'bench_node_recording',
+           'bench_node_sensors', 'bench_pinocchio', 'bench_recording', 'bench_simulator_loop',
+           'bench_soil_coupling', 'call_timers', 'dynamics_table', 'flood_commands', 'format_control_bench',
+           'format_flood_bench', 'format_hydraulics_bench', 'format_node_bench', 'format_recording_bench',
+           'format_sensor_bench', 'format_table', 'main', 'mujoco_timers', 'pinocchio_timer',
+           'rollout_timer', 'step_timers']
 
 
 def main(*, rate_hz: float = 1000.0, threads: int = 2) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -216,3 +217,67 @@ def format_node_bench(result: dict[str, float]) -> str:
             f'loop\'s rate in wall time (target >= 0.6; {r["max_rtf_ratio_cpu_bound"]:.2f} x its CPU bound, the '
             f'physics thread waiting for a core {100 * r["max_rtf_run_queue_share"]:.0f} % of the time); per CPU '
             f'second {r["max_rtf_per_cpu"]:.2f} x = {r["max_rtf_per_cpu"] * r["loop_cpu_per_sim_s"]:.2f} x')
+
+
+def bench_node_sensors(slice_s: float = 3.0, *, pairs: int = 3, foundation: str = 'deformable',
+                       soil_resistance: str = 'fee', domain_id: int | None = None) -> dict[str, float]:
+    """The sensor set's cost on the node (issue 24's measure): CPU of ``excavator_sim`` in real time (1 kHz
+    physics, 250 Hz publication, no subscriber, hold fallback) without and with ``sensors: true`` at the
+    default rates of config/sensors.yaml (four IMUs, two GNSS antennas and the heading; the transducers only
+    under hydraulic actuation).
+
+    Two nodes in this process (``sensors`` is read at start-up), each in its own context and namespace; one
+    runs while the other is paused, in ``pairs`` ABBA alternations of ``slice_s`` each, so that both see the
+    machine loaded alike. The paused node's idle threads count in both slices alike. Returns
+    ``cpu_share_without``, ``cpu_share_with`` (process CPU / wall over the slices of each),
+    ``overhead_fraction``, ``overhead_median`` (of the pairs'), ``publish_rate_hz_with`` and the settings.
+    """
+    from rclpy.parameter import Parameter
+
+    from ..ros.process import freeze_gc
+
+    base = _node_overrides(foundation, soil_resistance, 1000.0, 250.0)
+    nodes = {False: _node_in_process(domain_id, base, namespace='bench_without_sensors')}
+    try:
+        nodes[True] = _node_in_process(domain_id, base + [Parameter('sensors', value=True)],
+                                       namespace='bench_with_sensors')
+        for node, *_ in nodes.values():
+            node.step(1000)                     # warm up (numba, DDS)
+            node.pause(True)
+            node.start_physics()
+        freeze_gc()
+
+        def measured(sensors: bool) -> tuple[float, float, int]:
+            node = nodes[sensors][0]
+            node.pause(False)
+            time.sleep(0.3)
+            n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
+            time.sleep(slice_s)
+            n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
+            node.pause(True)
+            return cpu1 - cpu0, wall1 - wall0, n1 - n0
+
+        runs = []
+        for i in range(pairs):                  # ABBA: a drift of the machine's speed over the run cancels
+            slices = {on: measured(on) for on in ((False, True) if i % 2 == 0 else (True, False))}
+            runs.append((slices[False], slices[True]))
+    finally:
+        for parts in nodes.values():
+            _close_node(*parts)
+    share = {on: sum(r[on][0] for r in runs) / sum(r[on][1] for r in runs) for on in (False, True)}
+    return {'cpu_share_without': share[False], 'cpu_share_with': share[True],
+            'overhead_fraction': share[True] / share[False] - 1.0,
+            'overhead_median': float(np.median([(b[0] / b[1]) / (a[0] / a[1]) - 1.0 for a, b in runs])),
+            'publish_rate_hz_with': sum(r[1][2] for r in runs) / sum(r[1][1] for r in runs),
+            'slice_s': slice_s, 'pairs': pairs, 'foundation': foundation, 'soil_resistance': soil_resistance,
+            'load_average': _load_average()}
+
+
+def format_sensor_bench(r: Mapping[str, float]) -> str:
+    """One line for :func:`bench_node_sensors`'s result."""
+    return (f'sensors on the node ({r["foundation"]} foundation, soil {r["soil_resistance"]}, 1 kHz physics, 250 Hz '
+            f'publication, the default sensor rates, real time; {r["pairs"]} x {r["slice_s"]:g} s without / with, '
+            f'ABBA; load average {r["load_average"]:.2f}): CPU {r["cpu_share_without"]:.3f} -> '
+            f'{r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % (median of the pairs '
+            f'{100 * r["overhead_median"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published '
+            f'with them')
