@@ -16,7 +16,7 @@ export FASTDDS_DEFAULT_PROFILES_FILE := $(abspath config/fastdds_loopback.xml)
 export ROS_DOMAIN_ID ?= 57
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: setup demo test test-jazzy bench docs lint clean
+.PHONY: setup demo test test-jazzy bench docs lint typecheck clean
 
 setup: $(STAMP)
 
@@ -45,6 +45,10 @@ bench: $(STAMP)
 # ruff's rules (ruff.toml) over the package and the tests
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# mypy (mypy.ini): strict on dynamics/, soil/, hydraulics/, sim/; config, conventions, errors, sensors/ with its defaults
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 docs:
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)

@@ -5,7 +5,15 @@ The paper's frames and the REP 103 frames the ROS side uses are related by :data
 """
 from __future__ import annotations
 
+from typing import Any, TypeAlias
+
 import numpy as np
+import numpy.typing as npt
+
+#: The type of every float64 array of the package (the kernels' arguments, the states, the forces): for mypy.
+FloatArray: TypeAlias = npt.NDArray[np.float64]
+#: An array of any dtype (int indices, bool masks, and floats where the dtype is not known to mypy).
+AnyArray: TypeAlias = npt.NDArray[Any]
 
 #: The arm's joints, in the order of the paper's q1..q4 (rad).
 JOINT_NAMES = ('slew', 'boom', 'arm', 'bucket')

@@ -13,18 +13,32 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
 
 from numba import njit as _njit
 from numba.core import caching
+
+if TYPE_CHECKING:
+    from numba.core.dispatcher import Dispatcher
+
+_F = TypeVar('_F', bound=Callable[..., object])
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _PACKAGE = PACKAGE_DIR.name
 
 
-def njit(**options):
+class _Jit(Protocol):
+    """What ``njit(...)`` returns: a decorator turning a function into a numba dispatcher of the same signature
+    (numba's stubs type the dispatcher's call as the function's, so mypy checks every call of a kernel)."""
+
+    def __call__(self, fn: _F, /) -> Dispatcher[_F]: ...
+
+
+def njit(**options: Any) -> _Jit:
     """numba.njit with IEEE division (inf/nan, no ZeroDivisionError checks in the hot loops)."""
-    return _njit(error_model='numpy', **options)
+    return cast(_Jit, _njit(error_model='numpy', **options))   # numba's stubs cannot pick the overload from **options
 
 
 def _module_file(module: str) -> Path | None:
@@ -105,14 +119,15 @@ class _ClosureStamp:
     _py_file: str
 
     @classmethod
-    def from_function(cls, py_func, py_file):
+    def from_function(cls, py_func: Callable[..., object], py_file: str) -> Any:
         try:
             Path(py_file).resolve().relative_to(PACKAGE_DIR)
         except ValueError:
             return None                                # not ours: numba's own locators take it
-        return super().from_function(py_func, py_file)
+        # a mixin: the numba locator class it is mixed into (in _install) has from_function
+        return super().from_function(py_func, py_file)  # type: ignore[misc]
 
-    def get_source_stamp(self):
+    def get_source_stamp(self) -> str:
         return closure_digest(self._py_file)
 
 

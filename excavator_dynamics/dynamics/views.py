@@ -15,46 +15,62 @@ kernels (``__pycache__/*.nbi``, ``*.nbc`` under excavator_dynamics/dynamics) bef
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
 from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
+from ..conventions import FloatArray
 
-@intrinsic
-def _data_at(typingctx, arr, offset):
+_A = TypeVar('_A', bound=np.ndarray[Any, Any])
+
+
+def _intrinsic(defn: Callable[..., tuple[Any, Any]]) -> Callable[..., Any]:
+    """numba's ``intrinsic``, typed as what compiled code calls: `defn` less its first argument (the typing
+    context; numba's stubs type the call as `defn`'s own). Its arguments are numba types, its result a value of
+    the signature it returns."""
+    return intrinsic(defn)
+
+
+@_intrinsic
+def _data_at(typingctx: Any, arr: Any, offset: Any) -> tuple[Any, Any]:
     """The address of arr's flat element `offset` (a C-contiguous array), as a typed pointer."""
     sig = types.CPointer(arr.dtype)(arr, offset)
 
-    def codegen(context, builder, signature, args):
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         data = context.make_array(signature.args[0])(context, builder, args[0]).data
         return cgutils.gep(builder, data, args[1])
     return sig, codegen
 
 
-def unowned(a):
+def unowned(a: _A) -> _A:
     """a as a view without reference counting (a must outlive it); a itself unless it is C-contiguous
     (a strided row of a larger array keeps its own strides)."""
     raise NotImplementedError('unowned() runs in compiled code only')
 
 
+# unannotated: numba checks that this typing function's signature, annotations included, is its lambdas'
 @overload(unowned, inline='always')
-def _unowned(a):
+def _unowned(a):  # type: ignore[no-untyped-def]
     if isinstance(a, types.Array) and a.layout == 'C':
         return lambda a: carray(_data_at(a, 0), a.shape)
     return lambda a: a
 
 
 @njit(inline='always')
-def window(a, offset, shape):
+def window(a: FloatArray, offset: int, shape: int | tuple[int, ...]) -> FloatArray:
     """The elements offset, offset + 1, ... of the C-contiguous a, as an unowned array of `shape`."""
     return carray(_data_at(a, offset), shape)
 
 
-@intrinsic
-def keep_alive(typingctx, a):
+@_intrinsic
+def keep_alive(typingctx: Any, a: Any) -> tuple[Any, Any]:
     """Names `a` here (no code): its owner keeps it alive up to this point (see the module's docstring)."""
     sig = types.void(a)
 
-    def codegen(context, builder, signature, args):
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return context.get_dummy_value()
     return sig, codegen
