@@ -62,8 +62,9 @@ def test_an_edit_in_an_inlined_helper_recompiles_the_cached_kernel(tmp_path: Pat
 def test_the_stamp_covers_the_import_closure_and_nothing_else() -> None:
     closure = {p.relative_to(jit.PACKAGE_DIR).as_posix()
                for p in jit._closure(jit.PACKAGE_DIR / 'dynamics' / 'kernel.py')}
+    # conventions.py: the array type of the kernels' annotations (FloatArray)
     assert {'dynamics/kernel.py', 'dynamics/rotations.py', 'dynamics/views.py', 'dynamics/packing.py',
-            'dynamics/foundation.py', 'dynamics/jit.py'} == closure
+            'dynamics/foundation.py', 'dynamics/jit.py', 'conventions.py'} == closure
     simulator = {p.relative_to(jit.PACKAGE_DIR).as_posix()
                  for p in jit._closure(jit.PACKAGE_DIR / 'sim' / 'simulator.py')}
     assert closure < simulator and 'hydraulics/kernel.py' in simulator

@@ -6,16 +6,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..conventions import FloatArray
 from . import kernel as k
 from .kernel import njit
-from .packing import unpack
+from .packing import KernelArgs, unpack
 from .views import keep_alive, unowned, window
 
 _CACHE = True
 
 
 @njit(cache=_CACHE, inline='always')
-def _dof(args, q):
+def _dof(args: KernelArgs, q: FloatArray) -> int:
     n = 4 if args[0] == k.RIGID else 10
     if q.shape[0] != n:
         raise ValueError('the state vector has the wrong length for the model')
@@ -23,7 +24,8 @@ def _dof(args, q):
 
 
 @njit(cache=_CACHE, inline='always')
-def _inputs(n, qd, actuators, tip_force, q_out, qd_out):
+def _inputs(n: int, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray, q_out: FloatArray,
+            qd_out: FloatArray) -> None:
     if qd.shape[0] != n or q_out.shape[0] != n or qd_out.shape[0] != n:
         raise ValueError('a velocity or output vector has the wrong length for the model')
     if actuators.shape[0] != 4 or tip_force.shape[0] != 3:
@@ -31,7 +33,7 @@ def _inputs(n, qd, actuators, tip_force, q_out, qd_out):
 
 
 @njit(cache=_CACHE)
-def mass_matrix(p, q, out):
+def mass_matrix(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     """M(q) into out (n, n)."""
     args = unpack(p)
     n = _dof(args, q)
@@ -42,7 +44,7 @@ def mass_matrix(p, q, out):
 
 
 @njit(cache=_CACHE)
-def tip_jacobian(p, q, out):
+def tip_jacobian(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     """dV_K/dqd (3, n), world frame, into out."""
     args = unpack(p)
     n = _dof(args, q)
@@ -53,7 +55,8 @@ def tip_jacobian(p, q, out):
 
 
 @njit(cache=_CACHE)
-def inverse_dynamics(p, q, qd, qdd, tip_force, out):
+def inverse_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray, tip_force: FloatArray,
+                     out: FloatArray) -> None:
     """tau = M qdd + h - J_K^T F_K into out (n,); bias forces h alone with qdd = 0 and F_K = 0."""
     args = unpack(p)
     n = _dof(args, q)
@@ -69,7 +72,8 @@ def inverse_dynamics(p, q, qd, qdd, tip_force, out):
 
 
 @njit(cache=_CACHE)
-def forward_dynamics(p, q, qd, tau, tip_force, out):
+def forward_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatArray, tip_force: FloatArray,
+                     out: FloatArray) -> None:
     """qdd = M^-1 (f_p + tau + J_K^T F_K) into out (n,)."""
     args = unpack(p)
     n = _dof(args, q)
@@ -83,7 +87,8 @@ def forward_dynamics(p, q, qd, tau, tip_force, out):
 
 
 @njit(cache=_CACHE)
-def actuator_accelerations(p, q, qd, actuators, tip_force, out):
+def actuator_accelerations(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray,
+                           out: FloatArray) -> None:
     """qdd from the slew torque and cylinder forces (the integrators' right-hand side) into out (n,)."""
     n = _dof(unpack(p), q)
     _inputs(n, qd, actuators, tip_force, out, out)
@@ -92,7 +97,8 @@ def actuator_accelerations(p, q, qd, actuators, tip_force, out):
 
 
 @njit(cache=_CACHE)
-def rk4(p, q, qd, dt, steps, actuators, tip_force, q_out, qd_out):
+def rk4(p: FloatArray, q: FloatArray, qd: FloatArray, dt: float, steps: int, actuators: FloatArray,
+        tip_force: FloatArray, q_out: FloatArray, qd_out: FloatArray) -> None:
     """`steps` RK4 steps of dt from (q, qd) into (q_out, qd_out) with the inputs held."""
     n = _dof(unpack(p), q)
     _inputs(n, qd, actuators, tip_force, q_out, qd_out)
@@ -101,7 +107,8 @@ def rk4(p, q, qd, dt, steps, actuators, tip_force, q_out, qd_out):
 
 
 @njit(cache=_CACHE)
-def cylinders(p, q, s_out, ds_out):
+def cylinders(p: FloatArray, q: FloatArray, s_out: FloatArray,
+              ds_out: FloatArray) -> None:
     """Cylinder lengths (3,) and ds/dq (3,) for the joint each one drives, into s_out and ds_out."""
     args = unpack(p)
     n = _dof(args, q)
@@ -116,7 +123,8 @@ def cylinders(p, q, s_out, ds_out):
 
 
 @njit(cache=_CACHE)
-def bucket_tip(p, q, qd, position, velocity, rotation):
+def bucket_tip(p: FloatArray, q: FloatArray, qd: FloatArray, position: FloatArray, velocity: FloatArray,
+               rotation: FloatArray) -> None:
     """K's world position and velocity and the bucket's rotation, into the outputs."""
     args = unpack(p)
     n = _dof(args, q)

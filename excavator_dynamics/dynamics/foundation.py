@@ -8,7 +8,9 @@ import math
 
 import numpy as np
 
-from .rotations import _c3, _mtv, _mv, bryant_rate_matrix, njit
+from ..conventions import FloatArray
+from .jit import njit
+from .rotations import _c3, _mtv, _mv, bryant_rate_matrix
 
 RIGID = 0
 WINKLER = 1
@@ -18,8 +20,9 @@ _CACHE = True
 
 
 @njit(cache=_CACHE, inline='always')
-def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, contact_c, ground_z, grip, lin_k,
-                          lin_c, gen):
+def _soil_foundation_into(q: FloatArray, qd: FloatArray, mode: int, rot0: FloatArray, e_mat: FloatArray,
+                          contact_pts: FloatArray, contact_k: FloatArray, contact_c: FloatArray, ground_z: float,
+                          grip: FloatArray, lin_k: FloatArray, lin_c: FloatArray, gen: FloatArray) -> float:
     """Generalized soil forces -dPi/dchi - dD/dchid of eq. (39), added to gen (n,); returns the soil's
     potential energy Pi. rot0 = A_{-1,0}, e_mat = E(phi) of eq. (35).
 
@@ -97,7 +100,9 @@ def _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, cont
 
 
 @njit(cache=_CACHE)
-def soil_foundation_forces(q, qd, mode, rot0, contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c):
+def soil_foundation_forces(q: FloatArray, qd: FloatArray, mode: int, rot0: FloatArray, contact_pts: FloatArray,
+                           contact_k: FloatArray, contact_c: FloatArray, ground_z: float, grip: FloatArray,
+                           lin_k: FloatArray, lin_c: FloatArray) -> tuple[FloatArray, float]:
     """The generalized soil forces (n,) of :func:`_soil_foundation_into` and the soil's potential energy."""
     gen = np.zeros(q.shape[0])
     if mode == RIGID:

@@ -10,15 +10,16 @@ from collections.abc import Callable
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..conventions import FloatArray
 from .model import ExcavatorModel
 
 # (t_s, q, qd) -> (slew_torque_nm, cylinder_forces_n (3,), tip_force_n (3,))
-Inputs = Callable[[float, np.ndarray, np.ndarray], tuple[float, np.ndarray, np.ndarray]]
+Inputs = Callable[[float, FloatArray, FloatArray], tuple[float, FloatArray, FloatArray]]
 
 
-def rk4(model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, *, rate_hz: float, steps: int = 1,
-        slew_torque_nm: float = 0.0, cylinder_forces_n: np.ndarray | None = None,
-        tip_force_n: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def rk4(model: ExcavatorModel, q: FloatArray, qd: FloatArray, *, rate_hz: float, steps: int = 1,
+        slew_torque_nm: float = 0.0, cylinder_forces_n: FloatArray | None = None,
+        tip_force_n: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
     """`steps` classical Runge-Kutta steps of 1/rate_hz s with the inputs held constant over them.
 
     The whole loop runs compiled: one call costs one dispatch plus four dynamics evaluations a step.
@@ -31,10 +32,10 @@ def rk4(model: ExcavatorModel, q: np.ndarray, qd: np.ndarray, *, rate_hz: float,
     return model.rk4(q, qd, 1.0 / rate_hz, steps, actuators, tip)
 
 
-def integrate(model: ExcavatorModel, q0: np.ndarray, qd0: np.ndarray, t_span_s: tuple[float, float],
-              inputs: Inputs, *, t_eval_s: np.ndarray | None = None, method: str = 'DOP853',
+def integrate(model: ExcavatorModel, q0: FloatArray, qd0: FloatArray, t_span_s: tuple[float, float],
+              inputs: Inputs, *, t_eval_s: FloatArray | None = None, method: str = 'DOP853',
               rtol: float = 1e-10, atol: float = 1e-12,
-              max_step_s: float = np.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              max_step_s: float = np.inf) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Offline forward dynamics with scipy's solve_ivp. Returns (t (m,), q (m, n), qd (m, n)).
 
     Raises:
@@ -42,7 +43,7 @@ def integrate(model: ExcavatorModel, q0: np.ndarray, qd0: np.ndarray, t_span_s: 
     """
     n = model.dof
 
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+    def rhs(t: float, y: FloatArray) -> FloatArray:
         q, qd = y[:n], y[n:]
         slew, forces, tip = inputs(t, q, qd)
         return np.concatenate([qd, model.actuator_accelerations(q, qd, slew, forces, tip)])

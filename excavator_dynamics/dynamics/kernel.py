@@ -13,30 +13,38 @@ import math
 
 import numpy as np
 
-from .foundation import LINEAR, RIGID, WINKLER, _soil_foundation_into, soil_foundation_forces  # noqa: F401
+from ..conventions import FloatArray
+
+# The names imported from here by other modules, re-exported explicitly (`name as name`, for mypy).
+from .foundation import LINEAR as LINEAR
+from .foundation import RIGID as RIGID
+from .foundation import WINKLER as WINKLER
+from .foundation import _soil_foundation_into
+from .foundation import soil_foundation_forces as soil_foundation_forces
+from .jit import njit as njit
 from .packing import unpack
 from .rotations import (  # noqa: F401
     _bryant_into,
     _bryant_of_into,
-    _bryant_rate_into,
     _bryant_rate_of_into,
-    _c3,
-    _mtv,
-    _mv,
-    _rodrigues_into,
     bryant,
     bryant_rate_matrix,
-    njit,
-    quaternion_xyzw,
     rodrigues,
 )
+from .rotations import _bryant_rate_into as _bryant_rate_into
+from .rotations import _c3 as _c3
+from .rotations import _mtv as _mtv
+from .rotations import _mv as _mv
+from .rotations import _rodrigues_into as _rodrigues_into
+from .rotations import quaternion_xyzw as quaternion_xyzw
 from .views import keep_alive, unowned, window
 
 _CACHE = True
 
 
 @njit(cache=_CACHE)
-def add_point_mass(mass, com, inertia, body, base_mass, base_com, base_inertia, point_mass, point):
+def add_point_mass(mass: FloatArray, com: FloatArray, inertia: FloatArray, body: int, base_mass: float,
+                   base_com: FloatArray, base_inertia: FloatArray, point_mass: float, point: FloatArray) -> None:
     """Body `body` of (mass, com, inertia) becomes its base values plus a point mass at `point`: the total
     mass, mass centre and centroidal inertia (parallel axes), written in place."""
     total = base_mass + point_mass
@@ -59,13 +67,14 @@ def add_point_mass(mass, com, inertia, body, base_mass, base_com, base_inertia, 
 # The kernels below allocate nothing in their loops: each compiled entry takes one float64 scratch array
 # (`ws`, of `workspace_size(n)`) and carves its arrays out of it, so that a call costs one allocation.
 @njit(cache=_CACHE, inline='always')
-def workspace_size(n):
+def workspace_size(n: int) -> int:
     """Length of the scratch array of an evaluation with n generalized coordinates."""
     return 177 + 47 * n + 2 * n * n        # kinematics, I jw, cylinders, M, its factor, f, jk, ds, RK4 stages
 
 
 @njit(cache=_CACHE, inline='always')
-def _kin_views(ws, n):
+def _kin_views(ws: FloatArray,
+               n: int) -> tuple[FloatArray, ...]:
     """The kinematics' arrays (see :func:`kinematics`) as views into ws, plus A^r_i (arot[i], i = 1..4)."""
     rot = window(ws, 0, (5, 3, 3))
     arot = window(ws, 45, (5, 3, 3))
@@ -80,14 +89,16 @@ def _kin_views(ws, n):
 
 
 @njit(cache=_CACHE)
-def _kinematics_into(q, qd, mode, ell, ell_c, axes, ws):
+def _kinematics_into(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                     ws: FloatArray) -> None:
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation, into
     the views of :func:`_kin_views` (see :func:`kinematics` for what they hold)."""
     _kinematics_n(q.shape[0], q, qd, ell, ell_c, axes, ws)
 
 
 @njit(cache=_CACHE, inline='always')
-def _kinematics_n(n, q, qd, ell, ell_c, axes, ws):
+def _kinematics_n(n: int, q: FloatArray, qd: FloatArray, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                  ws: FloatArray) -> None:
     """:func:`_kinematics_into` for n (4: rigid, 10: deformable foundation) coordinates, inlined where n is
     a constant, so that the compiler knows every loop's length and every view's strides."""
     j0 = n - 4
@@ -174,7 +185,8 @@ def _kinematics_n(n, q, qd, ell, ell_c, axes, ws):
 
 
 @njit(cache=_CACHE)
-def kinematics(q, qd, mode, ell, ell_c, axes):
+def kinematics(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray,
+               axes: FloatArray) -> tuple[FloatArray, ...]:
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation.
 
     Returns, for p = 0..4: R[p] = A_{-1,p}; r_o[p] the world position of the body frame origin (C0 for
@@ -192,7 +204,8 @@ def kinematics(q, qd, mode, ell, ell_c, axes):
 
 
 @njit(cache=_CACHE, inline='always')
-def _four_bar_into(a4, anchors, links, branch, ell3, e4, a6, a6d):
+def _four_bar_into(a4: FloatArray, anchors: FloatArray, links: FloatArray, branch: float, ell3: FloatArray,
+                   e4: FloatArray, a6: FloatArray, a6d: FloatArray) -> float:
     """Bucket four-bar A8 O4 A7 A6 (Fig. 6) closed by vectors, eqs. (23)-(31), in the arm frame (3), with
     a4 = A^r_4. A6^(3) into a6, dA6/dq4 into a6d; returns the sine of the transmission angle at A6 (zero at
     a singular position)."""
@@ -218,11 +231,12 @@ def _four_bar_into(a4, anchors, links, branch, ell3, e4, a6, a6d):
     a6d[0] = 0.0
     a6d[1] = -b1z * rhs / det
     a6d[2] = b1y * rhs / det
-    return det / (side * link)
+    return det / (side * link)  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
 
 
 @njit(cache=_CACHE)
-def four_bar(q4, anchors, links, branch, ell3, e4):
+def four_bar(q4: float, anchors: FloatArray, links: FloatArray, branch: float, ell3: FloatArray,
+             e4: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """A6^(3), dA6/dq4 and the transmission angle's sine at the bucket joint angle q4 (:func:`_four_bar_into`)."""
     a4 = rodrigues(e4, q4)
     a6, a6d = np.empty(3), np.empty(3)
@@ -231,7 +245,8 @@ def four_bar(q4, anchors, links, branch, ell3, e4):
 
 
 @njit(cache=_CACHE, inline='always')
-def _cylinders_into(anchors, links, branch, ell, axes, arot, s, ds, a6):
+def _cylinders_into(anchors: FloatArray, links: FloatArray, branch: float, ell: FloatArray, axes: FloatArray,
+                    arot: FloatArray, s: FloatArray, ds: FloatArray, a6: FloatArray) -> float:
     """Cylinder lengths s_12, s_34, s_56 (eqs. (20)-(22)) into s and ds/dq_{i+1} for the joint each one
     drives into ds, from the joint rotations arot[i] = A^r_i; a6 (2, 3) scratch. Returns the four-bar's sine.
 
@@ -257,7 +272,8 @@ def _cylinders_into(anchors, links, branch, ell, axes, arot, s, ds, a6):
 
 
 @njit(cache=_CACHE)
-def cylinders(qj, anchors, links, branch, ell, axes):
+def cylinders(qj: FloatArray, anchors: FloatArray, links: FloatArray, branch: float, ell: FloatArray,
+              axes: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Cylinder lengths s (3,), ds/dq (3,) for the joint each one drives and the four-bar's sine, at the
     joints qj = (q1..q4) (see :func:`_cylinders_into`)."""
     ws = np.empty(51)
@@ -274,7 +290,8 @@ def cylinders(qj, anchors, links, branch, ell, axes):
 
 
 @njit(cache=_CACHE, inline='always')
-def _add_end_stops(qj, qdj, stop_q, stop_k, stop_c, f, j0):
+def _add_end_stops(qj: FloatArray, qdj: FloatArray, stop_q: FloatArray, stop_k: FloatArray, stop_c: FloatArray,
+                   f: FloatArray, j0: int) -> None:
     """Cylinder end stops as a stiff, damped contact on the joint each cylinder drives (N m), added to f.
 
     stop_q (3, 2) holds the joint angles at which cylinders 1..3 reach their stroke limits, stop_k and
@@ -296,7 +313,8 @@ def _add_end_stops(qj, qdj, stop_q, stop_k, stop_c, f, j0):
 
 
 @njit(cache=_CACHE, inline='always')
-def _terms_into(q, qd, p, ws, m_mat, f, jk, ds):
+def _terms_into(q: FloatArray, qd: FloatArray, p: FloatArray, ws: FloatArray, m_mat: FloatArray, f: FloatArray,
+                jk: FloatArray, ds: FloatArray) -> None:
     """Mass matrix M and passive forcing f_p of Kane's equations (8), (38): M qdd = f_p + tau, into m_mat
     and f; the tip Jacobian dV_K/dqd in the world frame (eqs. (16)-(18)) into jk and ds/dq (3,) for the
     actuator map (33) into ds, for the model's bound parameters p.
@@ -315,19 +333,22 @@ def _terms_into(q, qd, p, ws, m_mat, f, jk, ds):
 # two processes can compile them at once (`excavator warm`): the integrators' right-hand side, the per-call
 # methods and the control law all call these.
 @njit(cache=_CACHE)
-def _terms_4(q, qd, p, ws, m_mat, f, jk, ds):
+def _terms_4(q: FloatArray, qd: FloatArray, p: FloatArray, ws: FloatArray, m_mat: FloatArray, f: FloatArray,
+             jk: FloatArray, ds: FloatArray) -> None:
     """:func:`_terms_into` on the rigid foundation (n = 4)."""
     _terms_n(4, q, qd, p, ws, m_mat, f, jk, ds)
 
 
 @njit(cache=_CACHE)
-def _terms_10(q, qd, p, ws, m_mat, f, jk, ds):
+def _terms_10(q: FloatArray, qd: FloatArray, p: FloatArray, ws: FloatArray, m_mat: FloatArray, f: FloatArray,
+              jk: FloatArray, ds: FloatArray) -> None:
     """:func:`_terms_into` on the deformable foundation (n = 10)."""
     _terms_n(10, q, qd, p, ws, m_mat, f, jk, ds)
 
 
 @njit(cache=_CACHE, inline='always')
-def _terms_n(n, q, qd, params, ws, m_mat, f, jk, ds):
+def _terms_n(n: int, q: FloatArray, qd: FloatArray, params: FloatArray, ws: FloatArray, m_mat: FloatArray,
+             f: FloatArray, jk: FloatArray, ds: FloatArray) -> None:
     """:func:`_terms_into` for n coordinates (a constant, see :func:`_kinematics_n`), the parameters unpacked."""
     (mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k, stop_c,
      contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c) = unpack(params)
@@ -389,7 +410,8 @@ def _terms_n(n, q, qd, params, ws, m_mat, f, jk, ds):
 
 
 @njit(cache=_CACHE)
-def dynamics_terms(q, qd, p):
+def dynamics_terms(q: FloatArray, qd: FloatArray,
+                   p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """(M, f_p, dV_K/dqd, ds/dq) of :func:`_terms_into` as new arrays; p: the model's bound parameters."""
     n = q.shape[0]
     m_mat, f, jk, ds = np.empty((n, n)), np.empty(n), np.empty((3, n)), np.empty(3)
@@ -400,7 +422,7 @@ def dynamics_terms(q, qd, p):
 
 
 @njit(cache=_CACHE, inline='always')
-def _cholesky_solve_into(a, b, l, x):
+def _cholesky_solve_into(a: FloatArray, b: FloatArray, l: FloatArray, x: FloatArray) -> None:
     """Solve a x = b for a small symmetric positive definite a (the mass matrix); l (n, n) scratch."""
     n = b.shape[0]
     if n == 10:
@@ -412,7 +434,7 @@ def _cholesky_solve_into(a, b, l, x):
 
 
 @njit(cache=_CACHE, inline='always')
-def _cholesky_n(n, a, b, l, x):
+def _cholesky_n(n: int, a: FloatArray, b: FloatArray, l: FloatArray, x: FloatArray) -> None:
     """:func:`_cholesky_solve_into` for a constant n: a = L L^T column by column (the rows of a column are
     independent), then the two triangular solves into x."""
     a, b, l, x = window(a, 0, (n, n)), window(b, 0, (n,)), window(l, 0, (n, n)), window(x, 0, (n,))
@@ -440,7 +462,7 @@ def _cholesky_n(n, a, b, l, x):
 
 
 @njit(cache=_CACHE, inline='always')
-def _solve_views(ws, n):
+def _solve_views(ws: FloatArray, n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, int]:
     """M, f, dV_K/dqd, ds and the Cholesky factor of an evaluation, as views into ws (after the terms')."""
     o = 174 + 33 * n
     m_mat = window(ws, o, (n, n))
@@ -453,7 +475,8 @@ def _solve_views(ws, n):
 
 
 @njit(cache=_CACHE)
-def _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd):
+def _accelerations_into(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray,
+                        ws: FloatArray, qdd: FloatArray) -> None:
     """Forward dynamics qdd from the actuators (slew torque N m, three cylinder forces N) and the
     digging resistance at K (world frame, N) into qdd: the right-hand side the integrators evaluate.
 
@@ -467,7 +490,8 @@ def _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd):
 
 
 @njit(cache=_CACHE, inline='always')
-def _accelerations_n(n, q, qd, actuators, tip_force, p, ws, qdd):
+def _accelerations_n(n: int, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray, p: FloatArray,
+                     ws: FloatArray, qdd: FloatArray) -> None:
     """:func:`_accelerations_into` for n coordinates (a constant); p: the bound parameters."""
     j0 = n - 4
     m_mat, chol, f, jk, ds, _ = _solve_views(ws, n)
@@ -484,7 +508,8 @@ def _accelerations_n(n, q, qd, actuators, tip_force, p, ws, qdd):
 
 
 @njit(cache=_CACHE)
-def _rk4_into(p, q, qd, dt, steps, actuators, tip_force, ws, q_out, qd_out):
+def _rk4_into(p: FloatArray, q: FloatArray, qd: FloatArray, dt: float, steps: int, actuators: FloatArray,
+              tip_force: FloatArray, ws: FloatArray, q_out: FloatArray, qd_out: FloatArray) -> None:
     """Classical fourth-order Runge-Kutta, `steps` fixed steps of dt seconds with constant inputs, from
     (q, qd) into (q_out, qd_out) (which may be q and qd themselves); p: the bound parameters."""
     n = q.shape[0]
@@ -522,7 +547,8 @@ def _rk4_into(p, q, qd, dt, steps, actuators, tip_force, ws, q_out, qd_out):
 
 
 @njit(cache=_CACHE)
-def rk4_steps(p, q, qd, dt, steps, actuators, tip_force):
+def rk4_steps(p: FloatArray, q: FloatArray, qd: FloatArray, dt: float, steps: int, actuators: FloatArray,
+              tip_force: FloatArray) -> tuple[FloatArray, FloatArray]:
     """:func:`_rk4_into` returning the new (q, qd) as new arrays."""
     n = q.shape[0]
     q_out, qd_out = np.empty(n), np.empty(n)
@@ -533,7 +559,9 @@ def rk4_steps(p, q, qd, dt, steps, actuators, tip_force):
 
 
 @njit(cache=_CACHE)
-def _tip_state_into(q, qd, mode, ell, ell_c, axes, tip, ws, position, velocity, rotation):
+def _tip_state_into(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                    tip: FloatArray, ws: FloatArray, position: FloatArray, velocity: FloatArray,
+                    rotation: FloatArray) -> None:
     """K's world position and velocity (eq. (16)) and the bucket's rotation A_{-1,4}, into the outputs."""
     _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
     n = q.shape[0]
@@ -555,7 +583,8 @@ def _tip_state_into(q, qd, mode, ell, ell_c, axes, tip, ws, position, velocity, 
 
 
 @njit(cache=_CACHE)
-def tip_state(q, qd, mode, ell, ell_c, axes, tip):
+def tip_state(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+              tip: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(position (3,), velocity (3,), rotation (3, 3)) of :func:`_tip_state_into` as new arrays."""
     position, velocity, rotation = np.empty(3), np.empty(3), np.empty((3, 3))
     ws = np.empty(workspace_size(q.shape[0]))
@@ -565,7 +594,8 @@ def tip_state(q, qd, mode, ell, ell_c, axes, tip):
 
 
 @njit(cache=_CACHE)
-def repeat_accelerations(count, p, q, qd, actuators, tip_force):
+def repeat_accelerations(count: int, p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray,
+                         tip_force: FloatArray) -> float:
     """`count` evaluations of :func:`_accelerations_into` in compiled code, for the benchmark."""
     acc = 0.0
     ws = np.empty(workspace_size(q.shape[0]))

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..config import ConfigError
-from ..conventions import CYLINDER_JOINTS, JOINT_AXES, JOINT_NAMES
+from ..conventions import CYLINDER_JOINTS, JOINT_AXES, JOINT_NAMES, FloatArray
 from . import kernel as k
 from .model_file import ModelParameters
 
@@ -18,7 +18,7 @@ MIN_TRANSMISSION_SINE = 0.1     # the four-bar's transmission angle stays within
 MIN_LEVER_M = 0.02              # |ds/dq| at least this over a cylinder's joint range
 
 
-def joint_limits(p: ModelParameters) -> np.ndarray:
+def joint_limits(p: ModelParameters) -> FloatArray:
     """Joint ranges (4, 2) rad the stroke limits allow, checked free of singular positions (raises ConfigError)."""
     where = p.source
     limits = np.array([[-np.inf, np.inf]] * 4)
@@ -71,7 +71,7 @@ def joint_limits(p: ModelParameters) -> np.ndarray:
     return limits
 
 
-def end_stops(p: ModelParameters, limits_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def end_stops(p: ModelParameters, limits_rad: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The end stops on the joints at the joint limits `limits_rad` (4, 2) (from :func:`joint_limits`): the
     joint angles at the stroke limits and the cylinder's stiffness (N/m) and damping (N s/m) mapped through
     (ds/dq)^2 there (N m/rad, N m s/rad)."""

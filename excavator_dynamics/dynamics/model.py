@@ -19,7 +19,7 @@ from __future__ import annotations
 import copy
 import os
 from dataclasses import replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -106,7 +106,7 @@ class ExcavatorModel:
         self.payload_centre_m = np.zeros(3)
         self.joint_limits_rad = joint_limits(params)
         self._stop_q, self._stop_k, self._stop_c = end_stops(params, self.joint_limits_rad)
-        self._args: tuple = ()
+        self._args: tuple[Any, ...] = ()
         self._pack()
 
     # -- parameters handed to the kernels ------------------------------------------------------------
@@ -128,7 +128,7 @@ class ExcavatorModel:
         return self._bound
 
     @property
-    def kernel_args(self) -> tuple:
+    def kernel_args(self) -> tuple[Any, ...]:
         """The model's parameters as a flat tuple of arrays (``packing.unpack`` of :attr:`bound_parameters`)."""
         return self._args
 
@@ -285,7 +285,7 @@ class ExcavatorModel:
         return self.actuator_forces(q, tau[self.joint_index])
 
     # -- kinematics --------------------------------------------------------------------------------------
-    def _kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> tuple:
+    def _kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> tuple[Any, ...]:
         qd = np.zeros(self.dof) if qd is None else np.asarray(qd, dtype=float)
         return k.kinematics(np.asarray(q, dtype=float), qd, self._mode, self.params.ell_m, self._com,
                             JOINT_AXES)
@@ -358,7 +358,7 @@ class ExcavatorModel:
         joints = (self.params.initial_joint_positions_rad if joint_positions_rad is None
                   else np.asarray(joint_positions_rad, dtype=float))
         if self.foundation == 'rigid':
-            return joints.copy()
+            return joints.copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
         from scipy.optimize import root
 
         # the soil's forces are vertical at rest (the grip is friction), so the chassis's x, y and yaw stay 0
@@ -367,7 +367,8 @@ class ExcavatorModel:
         def residual(chi: np.ndarray) -> np.ndarray:
             q = np.concatenate([np.zeros(6), joints])
             q[vertical] = chi
-            return -self._terms(q, np.zeros(self.dof))[1][vertical] * 1e-6
+            # numpy's stubs: Any
+            return -self._terms(q, np.zeros(self.dof))[1][vertical] * 1e-6  # type: ignore[no-any-return]
 
         chi0 = np.zeros(3)
         chi0[0] = -float(np.sum(self.params.mass_kg) * self.params.gravity_m_s2
@@ -380,7 +381,7 @@ class ExcavatorModel:
                               f'{joints.tolist()} (the machine tips over?)')
         return q
 
-    def to_urdf(self, extra_frames: tuple = ()) -> str:
+    def to_urdf(self, extra_frames: tuple[Any, ...] = ()) -> str:
         """The serial tree as URDF in REP 103 frames (see excavator_dynamics.dynamics.urdf); ``extra_frames``:
         more fixed frames, (child, parent link, xyz, rpy) in the parent link (the sensors' mounts)."""
         from .urdf import model_to_urdf

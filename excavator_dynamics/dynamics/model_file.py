@@ -15,14 +15,14 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigError, Fields, config_dir, read_yaml
-from ..conventions import BODY_NAMES, CYLINDER_JOINTS, MACHINE_NAMES
+from ..conventions import BODY_NAMES, CYLINDER_JOINTS, MACHINE_NAMES, FloatArray
 
 ANCHOR_NAMES = ('A1', 'A2', 'A3', 'A4', 'A5', 'A6', 'A7', 'A8')
 #: The packaged model file of each machine name (conventions.MACHINE_NAMES), in the config folder.
 MACHINE_FILES = {'paper': 'excavator.yaml', 'class20t': 'excavator_class20t.yaml'}
 
 
-def check_inertia(fields: Fields, key: str) -> np.ndarray:
+def check_inertia(fields: Fields, key: str) -> FloatArray:
     """An inertia tensor: symmetric, positive definite, principal moments obeying the triangle inequality."""
     inertia = fields.vector(key, (3, 3))
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-9 * max(1.0, np.abs(inertia).max())):
@@ -44,12 +44,12 @@ class FoundationParameters:
     track_length_m: float               # the two track footprints (also what the URDF draws)
     track_width_m: float
     track_gauge_m: float                # centre to centre, along xi
-    contact_points_m: np.ndarray        # (N, 3), frame 0, relative to C0
-    contact_stiffness_n_m: np.ndarray   # (N,)
-    contact_damping_n_s_m: np.ndarray   # (N,)
-    grip: np.ndarray                    # (2,): the tracks' friction coefficient mu, its regularisation v_s (m/s)
-    linear_stiffness: np.ndarray        # (6,)
-    linear_damping: np.ndarray          # (6,)
+    contact_points_m: FloatArray        # (N, 3), frame 0, relative to C0
+    contact_stiffness_n_m: FloatArray   # (N,)
+    contact_damping_n_s_m: FloatArray   # (N,)
+    grip: FloatArray                    # (2,): the tracks' friction coefficient mu, its regularisation v_s (m/s)
+    linear_stiffness: FloatArray        # (6,)
+    linear_damping: FloatArray          # (6,)
 
 
 @dataclass(frozen=True)
@@ -58,22 +58,22 @@ class ModelParameters:
 
     source: str
     gravity_m_s2: float
-    mass_kg: np.ndarray                 # (5,)
-    inertia_kg_m2: np.ndarray           # (5, 3, 3), centroidal, body frame
-    ell_m: np.ndarray                   # (5, 3): l0 = C0O1, l1..l3 = O_i O_{i+1}; row 4 unused (0)
-    com_m: np.ndarray                   # (5, 3): l_Ci = O_i C_i (row 0 is 0: C0 is frame 0's origin)
-    tip_m: np.ndarray                   # (3,) O4 K, bucket frame
+    mass_kg: FloatArray                 # (5,)
+    inertia_kg_m2: FloatArray           # (5, 3, 3), centroidal, body frame
+    ell_m: FloatArray                   # (5, 3): l0 = C0O1, l1..l3 = O_i O_{i+1}; row 4 unused (0)
+    com_m: FloatArray                   # (5, 3): l_Ci = O_i C_i (row 0 is 0: C0 is frame 0's origin)
+    tip_m: FloatArray                   # (3,) O4 K, bucket frame
     lip_radius_m: float                 # |O4 L|: L the bucket's lip (its cutting edge, not the teeth) on O4 K
     bucket_width_m: float
     theta_b_rad: float
     delta_rad: float
-    anchors_m: np.ndarray               # (8, 3): A1..A8 in their bodies' frames (A6 row unused)
-    links_m: np.ndarray                 # (2,): |A8 A6|, |A7 A6|
+    anchors_m: FloatArray               # (8, 3): A1..A8 in their bodies' frames (A6 row unused)
+    links_m: FloatArray                 # (2,): |A8 A6|, |A7 A6|
     linkage_branch: float
-    stroke_m: np.ndarray                # (3, 2)
+    stroke_m: FloatArray                # (3, 2)
     end_stop_stiffness_n_m: float
     end_stop_damping_n_s_m: float
-    initial_joint_positions_rad: np.ndarray   # (4,)
+    initial_joint_positions_rad: FloatArray   # (4,)
     foundation: FoundationParameters
     raw: dict[str, Any]
 
@@ -82,7 +82,7 @@ class ModelParameters:
 SOIL_PROPERTIES = ('subgrade_modulus_n_m3', 'friction_coefficient')
 
 
-def lobatto_points(n: int) -> tuple[np.ndarray, np.ndarray]:
+def lobatto_points(n: int) -> tuple[FloatArray, FloatArray]:
     """Gauss-Lobatto nodes and weights on [-1, 1] (n >= 2): the first and last nodes on the ends, so a
     compression-only bed sampled there carries load out to the footprint's edges; exact for polynomials
     of degree 2n - 3."""
@@ -250,7 +250,8 @@ def read_model(path: str | os.PathLike[str], _seen: tuple[Path, ...] = ()) -> di
     base_path = (p.parent / base).resolve()
     if base_path in _seen or base_path == p.resolve():
         raise ConfigError(f'{p}: base: {base} leads back to {base_path} (a cycle)')
-    return _merged(read_model(base_path, (*_seen, p.resolve())), data)
+    # read_model's YAML data
+    return _merged(read_model(base_path, (*_seen, p.resolve())), data)  # type: ignore[no-any-return]
 
 
 def load_parameters(path: str | os.PathLike[str] | None = None, *, machine: str | None = None

@@ -7,33 +7,34 @@ import math
 
 import numpy as np
 
+from ..conventions import FloatArray
 from .jit import njit
 
 _CACHE = True
 
 
 @njit(cache=_CACHE, inline='always')
-def _c3(a0, a1, a2, b0, b1, b2):
+def _c3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
     """(a0, a1, a2) x (b0, b1, b2) on scalars, so that the hot loops allocate nothing."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @njit(cache=_CACHE, inline='always')
-def _mtv(a, x0, x1, x2):
+def _mtv(a: FloatArray, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """a^T x for a 3 x 3 a, on scalars."""
     return (a[0, 0] * x0 + a[1, 0] * x1 + a[2, 0] * x2, a[0, 1] * x0 + a[1, 1] * x1 + a[2, 1] * x2,
             a[0, 2] * x0 + a[1, 2] * x1 + a[2, 2] * x2)
 
 
 @njit(cache=_CACHE, inline='always')
-def _mv(a, x0, x1, x2):
+def _mv(a: FloatArray, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """a x for a 3 x 3 a, on scalars."""
     return (a[0, 0] * x0 + a[0, 1] * x1 + a[0, 2] * x2, a[1, 0] * x0 + a[1, 1] * x1 + a[1, 2] * x2,
             a[2, 0] * x0 + a[2, 1] * x1 + a[2, 2] * x2)
 
 
 @njit(cache=_CACHE, inline='always')
-def _rodrigues_into(e, angle, a):
+def _rodrigues_into(e: FloatArray, angle: float, a: FloatArray) -> None:
     """eq. (1): A^r = I + (1 - cos q) ~e^2 + sin q ~e, the rotation by `angle` about the unit axis e, into a."""
     c = math.cos(angle)
     s = math.sin(angle)
@@ -51,7 +52,7 @@ def _rodrigues_into(e, angle, a):
 
 
 @njit(cache=_CACHE)
-def rodrigues(e, angle):
+def rodrigues(e: FloatArray, angle: float) -> FloatArray:
     """eq. (1) as a new 3 x 3 array."""
     a = np.empty((3, 3))
     _rodrigues_into(e, angle, a)
@@ -59,14 +60,14 @@ def rodrigues(e, angle):
 
 
 @njit(cache=_CACHE, inline='always')
-def _bryant_into(phi0, phi1, phi2, a):
+def _bryant_into(phi0: float, phi1: float, phi2: float, a: FloatArray) -> None:
     """eq. (34): A_{-1,0} for the Bryant angles (phi1, phi2, phi3), no small-angle linearisation, into a."""
     _bryant_of_into(math.cos(phi0), math.sin(phi0), math.cos(phi1), math.sin(phi1), math.cos(phi2),
                     math.sin(phi2), a)
 
 
 @njit(cache=_CACHE, inline='always')
-def _bryant_of_into(c1, s1, c2, s2, c3, s3, a):
+def _bryant_of_into(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float, a: FloatArray) -> None:
     """:func:`_bryant_into` from the angles' cosines and sines."""
     a[0, 0] = c2 * c3
     a[0, 1] = -c2 * s3
@@ -80,7 +81,7 @@ def _bryant_of_into(c1, s1, c2, s2, c3, s3, a):
 
 
 @njit(cache=_CACHE)
-def bryant(phi):
+def bryant(phi: FloatArray) -> FloatArray:
     """eq. (34) as a new 3 x 3 array."""
     a = np.empty((3, 3))
     _bryant_into(phi[0], phi[1], phi[2], a)
@@ -88,7 +89,7 @@ def bryant(phi):
 
 
 @njit(cache=_CACHE, inline='always')
-def _bryant_rate_into(phi, phid, e, edot_phid):
+def _bryant_rate_into(phi: FloatArray, phid: FloatArray, e: FloatArray, edot_phid: FloatArray) -> None:
     """E(phi) with omega_0^(0) = E phid (from eq. (35)) into e, and dE/dt phid, the velocity-product part
     of (36), into edot_phid."""
     _bryant_rate_of_into(math.cos(phi[1]), math.sin(phi[1]), math.cos(phi[2]), math.sin(phi[2]), phid, e,
@@ -96,7 +97,8 @@ def _bryant_rate_into(phi, phid, e, edot_phid):
 
 
 @njit(cache=_CACHE, inline='always')
-def _bryant_rate_of_into(c2, s2, c3, s3, phid, e, edot_phid):
+def _bryant_rate_of_into(c2: float, s2: float, c3: float, s3: float, phid: FloatArray, e: FloatArray,
+                         edot_phid: FloatArray) -> None:
     """:func:`_bryant_rate_into` from the cosines and sines of phi2 and phi3."""
     e[0, 0] = c2 * c3
     e[0, 1] = s3
@@ -115,7 +117,7 @@ def _bryant_rate_of_into(c2, s2, c3, s3, phid, e, edot_phid):
 
 
 @njit(cache=_CACHE)
-def bryant_rate_matrix(phi, phid):
+def bryant_rate_matrix(phi: FloatArray, phid: FloatArray) -> tuple[FloatArray, FloatArray]:
     """E(phi) and dE/dt phid (see :func:`_bryant_rate_into`) as new arrays."""
     e = np.empty((3, 3))
     edot_phid = np.empty(3)
@@ -124,7 +126,7 @@ def bryant_rate_matrix(phi, phid):
 
 
 @njit(cache=_CACHE)
-def quaternion_xyzw(m):
+def quaternion_xyzw(m: FloatArray) -> FloatArray:
     """The unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method).
 
     scipy's Rotation.from_matrix gives the same values at ~90 µs a call; this runs at every publication.

@@ -29,7 +29,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..conventions import JOINT_AXES, JOINT_NAMES, R_REP_PAPER
+from ..conventions import JOINT_AXES, JOINT_NAMES, R_REP_PAPER, FloatArray
 
 if TYPE_CHECKING:
     from .model_file import ModelParameters
@@ -45,28 +45,29 @@ MATERIALS = {'machine_yellow': '0.95 0.72 0.1 1', 'track_grey': '0.2 0.2 0.2 1',
 BUCKET_DEPTH_RATIO = 0.5   # the bucket box's depth over |O4 K| (a drawing choice: the paper gives no shell)
 
 
-def _vec(v: np.ndarray, digits: int = 12) -> str:
+def _vec(v: FloatArray, digits: int = 12) -> str:
     return ' '.join(f'{x:.{digits}g}' for x in v)
 
 
-def equivalent_box_m(mass_kg: float, inertia_kg_m2: np.ndarray) -> np.ndarray:
+def equivalent_box_m(mass_kg: float, inertia_kg_m2: FloatArray) -> FloatArray:
     """The sides (m, along the body frame's axes) of the solid box with this mass and centroidal inertia."""
     i = np.diag(inertia_kg_m2)
-    return np.sqrt(np.maximum(6.0 * (i.sum() - 2.0 * i) / mass_kg, 0.0))
+    # numpy's stubs: Any
+    return np.sqrt(np.maximum(6.0 * (i.sum() - 2.0 * i) / mass_kg, 0.0))  # type: ignore[no-any-return]
 
 
-def _shape(geometry: str, xyz: np.ndarray, rpy: tuple[float, float, float], material: str) -> str:
+def _shape(geometry: str, xyz: FloatArray, rpy: tuple[float, float, float], material: str) -> str:
     origin = f'<origin xyz="{_vec(xyz, 6)}" rpy="{_vec(np.array(rpy), 6)}"/>'
     return (f'    <visual>\n      {origin}\n      <geometry>{geometry}</geometry>\n'
             f'      <material name="{material}"/>\n    </visual>\n'
             f'    <collision>\n      {origin}\n      <geometry>{geometry}</geometry>\n    </collision>\n')
 
 
-def _box(size_m: np.ndarray, xyz: np.ndarray, material: str, rpy: tuple[float, float, float] = (0, 0, 0)) -> str:
+def _box(size_m: FloatArray, xyz: FloatArray, material: str, rpy: tuple[float, float, float] = (0, 0, 0)) -> str:
     return _shape(f'<box size="{_vec(size_m, 6)}"/>', xyz, rpy, material)
 
 
-def _bar(a_rep: np.ndarray, b_rep: np.ndarray, width_m: float, height_m: float, material: str) -> str:
+def _bar(a_rep: FloatArray, b_rep: FloatArray, width_m: float, height_m: float, material: str) -> str:
     """A box from a to b (REP 103 link frame): its x axis along b - a."""
     d = b_rep - a_rep
     yaw, pitch = math.atan2(d[1], d[0]), -math.atan2(d[2], math.hypot(d[0], d[1]))
@@ -94,7 +95,7 @@ def _link_shapes(p: ModelParameters) -> list[str]:
     return [chassis, platform, *bars, bucket]
 
 
-def _inertial(mass: float, com_paper: np.ndarray, inertia_paper: np.ndarray) -> str:
+def _inertial(mass: float, com_paper: FloatArray, inertia_paper: FloatArray) -> str:
     c = R_REP_PAPER @ com_paper
     i = R_REP_PAPER @ inertia_paper @ R_REP_PAPER.T
     return (f'    <inertial>\n      <origin xyz="{_vec(c)}" rpy="0 0 0"/>\n      <mass value="{mass:.12g}"/>\n'
@@ -102,15 +103,15 @@ def _inertial(mass: float, com_paper: np.ndarray, inertia_paper: np.ndarray) -> 
             f'iyy="{i[1, 1]:.12g}" iyz="{i[1, 2]:.12g}" izz="{i[2, 2]:.12g}"/>\n    </inertial>\n')
 
 
-def _fixed(name: str, parent: str, child: str, xyz: np.ndarray, rpy: np.ndarray | None = None) -> str:
+def _fixed(name: str, parent: str, child: str, xyz: FloatArray, rpy: FloatArray | None = None) -> str:
     turn = '0 0 0' if rpy is None or not np.any(rpy) else _vec(np.asarray(rpy, dtype=float))
     return (f'  <link name="{child}"/>\n  <joint name="{name}" type="fixed">\n    <parent link="{parent}"/>\n'
             f'    <child link="{child}"/>\n    <origin xyz="{_vec(xyz)}" rpy="{turn}"/>\n  </joint>\n')
 
 
-def model_to_urdf(p: ModelParameters, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray,
-                  joint_limits_rad: np.ndarray, *, robot_name: str = 'excavator',
-                  extra_frames: Sequence[tuple[str, str, np.ndarray, np.ndarray]] = ()) -> str:
+def model_to_urdf(p: ModelParameters, mass: FloatArray, com: FloatArray, inertia: FloatArray,
+                  joint_limits_rad: FloatArray, *, robot_name: str = 'excavator',
+                  extra_frames: Sequence[tuple[str, str, FloatArray, FloatArray]] = ()) -> str:
     """A model as a URDF string: masses, centroidal inertias, joint axes, stroke-derived limits, shapes.
 
     Args:
