@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg
 
 from ..config import ConfigError
-from ..conventions import JOINT_AXES
+from ..conventions import JOINT_AXES, FloatArray
 from ..dynamics.model import ExcavatorModel
 from . import kernel as hk
 from .parameters import FUNCTION_NAMES, HydraulicParameters
@@ -89,7 +89,7 @@ class HydraulicCircuit:
         self.workspace = hk.workspace()
 
     # -- commands and state ----------------------------------------------------------------------------
-    def command(self, spools: np.ndarray) -> None:
+    def command(self, spools: FloatArray) -> None:
         """Set the levers (4,): slew, boom, arm, bucket in [-1, 1], held until the next one; the spools
         follow through the pilot stage and their own lag.
 
@@ -106,7 +106,7 @@ class HydraulicCircuit:
                              + ', '.join(f'{n} = {u[FUNCTION_NAMES.index(n)]}' for n in bad))
         self.u_cmd[:] = u
 
-    def hold(self, forces: np.ndarray) -> None:
+    def hold(self, forces: FloatArray) -> None:
         """Spools neutral, pump at stand-by, each function's chambers at the pressures that give `forces`
         (4,: slew N m, cylinders N) with the lower one at tank pressure: the machine at rest on closed valves."""
         p = self.params
@@ -122,32 +122,33 @@ class HydraulicCircuit:
                 self.p[2 * f], self.p[2 * f + 1] = tank, (tank * a_a - forces[f]) / a_b
         self.p[hk.PUMP:] = tank + p.load_sensing_margin_pa
 
-    def forces(self, xd: np.ndarray) -> np.ndarray:
+    def forces(self, xd: FloatArray) -> FloatArray:
         """The actuator forces (4,) at the current pressures and the speeds xd (4,: rad/s, m/s)."""
         out = np.empty(4)
         hk.actuator_forces(self.p, np.asarray(xd, dtype=float), self.args[1], out)
         return out
 
     @staticmethod
-    def geometry(model: ExcavatorModel) -> tuple:
+    def geometry(model: ExcavatorModel) -> tuple[FloatArray, FloatArray, float, FloatArray, FloatArray]:
         """The model's cylinder geometry for the kernels (anchors, links, branch, ell, joint axes)."""
         m = model.params
         return m.anchors_m, m.links_m, m.linkage_branch, m.ell_m, JOINT_AXES
 
-    def update(self, q: np.ndarray, qd: np.ndarray, dt_s: float, actuators: np.ndarray,
+    def update(self, q: FloatArray, qd: FloatArray, dt_s: float, actuators: FloatArray,
                model: ExcavatorModel) -> None:
         """Advance spools and pressures over dt_s at the state (q, qd); write the forces into `actuators`."""
-        hk.hydraulic_update(q, qd, dt_s, self.substeps, self.state, actuators, *self.args, self.workspace,
-                            *self.geometry(model))
+        # mypy lines up only one *-expanded tuple of a call: the second (the geometry) it checks at the first's place
+        hk.hydraulic_update(q, qd, dt_s, self.substeps, self.state, actuators, *self.args,
+                            self.workspace, *self.geometry(model))  # type: ignore[arg-type]
 
     # -- the model's rates, for analysis and tests ----------------------------------------------------------
-    def volumes(self, x: np.ndarray) -> np.ndarray:
+    def volumes(self, x: FloatArray) -> FloatArray:
         """(10,) node volumes (m^3) at the strokes x (4,: slew angle rad, cylinder lengths m)."""
         vol = np.empty(hk.NODES)
         hk.volumes(np.asarray(x, dtype=float), *self.args, vol)
         return vol
 
-    def rates(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def rates(self, x: FloatArray, xd: FloatArray) -> tuple[FloatArray, FloatArray]:
         """dp/dt (10,) and the powers [pump, losses, mechanical (W), pump flow (m^3/s)] at the current
         pressures and spools, strokes x and speeds xd (4,)."""
         f, jac, power, o = np.empty(hk.NODES), np.empty((hk.NODES, hk.NODES)), np.empty(4), np.empty(4)
@@ -156,7 +157,7 @@ class HydraulicCircuit:
                  *self.args, f, jac, power, True)
         return f, power
 
-    def power_balance(self, x: np.ndarray, xd: np.ndarray) -> PowerBalance:
+    def power_balance(self, x: FloatArray, xd: FloatArray) -> PowerBalance:
         """Pump power against mechanical power, throttling losses and the rate of compressive energy."""
         f, power = self.rates(x, xd)
         stored = float(np.sum(self.volumes(x) * (self.p - self.params.tank_pressure_pa) * f)
@@ -164,9 +165,9 @@ class HydraulicCircuit:
         return PowerBalance(float(power[0]), float(power[2]), float(power[1]), stored)
 
     @property
-    def chamber_pressures_pa(self) -> np.ndarray:
+    def chamber_pressures_pa(self) -> FloatArray:
         """(4, 2) chambers a, b of slew, boom, arm, bucket (Pa)."""
-        return self.p[:8].reshape(4, 2).copy()
+        return self.p[:8].reshape(4, 2).copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     @property
     def pump_pressure_pa(self) -> float:
@@ -174,31 +175,32 @@ class HydraulicCircuit:
         return float(self.p[hk.PUMP:].max())
 
     @property
-    def pump_pressures_pa(self) -> np.ndarray:
+    def pump_pressures_pa(self) -> FloatArray:
         """(2,) pump lines 1 and 2 (Pa)."""
-        return self.p[hk.PUMP:].copy()
+        return self.p[hk.PUMP:].copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     def pump_flow_m3_s(self) -> float:
         """The pumps' delivery, both together, at the current pressures and spools (m^3/s)."""
         return float(self.rates(np.zeros(4), np.zeros(4))[1][3])
 
 
-def spool_for_area(params: HydraulicParameters, fraction: np.ndarray) -> np.ndarray:
+def spool_for_area(params: HydraulicParameters, fraction: FloatArray) -> FloatArray:
     """The spool stroke (>= 0) that opens `fraction` (in [0, 1]) of a valve's full-spool areas: the inverse of
     the stroke-to-area table on its rising part (the overlap compensated)."""
     stroke, area = params.area_curve
     start = int(np.flatnonzero(area == 0.0)[-1])
-    return np.interp(np.clip(fraction, 0.0, 1.0), area[start:], stroke[start:])
+    # numpy's stubs: Any
+    return np.interp(np.clip(fraction, 0.0, 1.0), area[start:], stroke[start:])  # type: ignore[no-any-return]
 
 
-def function_levers(model: ExcavatorModel, q: np.ndarray) -> np.ndarray:
+def function_levers(model: ExcavatorModel, q: FloatArray) -> FloatArray:
     """(4,) d(stroke)/d(joint) per function at q: 1 for the slew (its motor turns with q1, through the gear
     ratio in its area), ds_i/dq_i+1 (m/rad) for the cylinders (eq. (32))."""
     jac = model.cylinder_jacobian(np.asarray(q, dtype=float))[:, model.joint_index]
-    return np.r_[1.0, jac[0, 1], jac[1, 2], jac[2, 3]]
+    return np.r_[1.0, jac[0, 1], jac[1, 2], jac[2, 3]]  # type: ignore[no-any-return]  # numpy's stubs: Any (np.r_)
 
 
-def stability_margin(model: ExcavatorModel, params: HydraulicParameters, q: np.ndarray, *,
+def stability_margin(model: ExcavatorModel, params: HydraulicParameters, q: FloatArray, *,
                      rate_hz: float = 1000.0) -> dict[str, float]:
     """How far the 1 kHz step is from the stability limits of the coupled step, at the pose q with the
     smallest chamber volumes (dead volumes only: both pistons at their stiffest end, a bound).
@@ -232,7 +234,7 @@ def stability_margin(model: ExcavatorModel, params: HydraulicParameters, q: np.n
             'friction_margin': 2.0 / (out['friction'] * dt)}
 
 
-def require_stable(model: ExcavatorModel, params: HydraulicParameters, q: np.ndarray, *, rate_hz: float) -> None:
+def require_stable(model: ExcavatorModel, params: HydraulicParameters, q: FloatArray, *, rate_hz: float) -> None:
     """Raise ConfigError if the circuit's step at rate_hz is unstable at the pose q (a margin below 1)."""
     margin = stability_margin(model, params, q, rate_hz=rate_hz)
     if min(margin['spring_margin'], margin['friction_margin']) < 1.0:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..config import Fields
+from ..conventions import AnyArray, FloatArray
 from ..dynamics.model import ExcavatorModel
 from .circuit import function_levers
 from .parameters import HydraulicParameters
@@ -49,21 +51,22 @@ class Envelope:
     max_dump_height_m: float
     bucket_digging_force_n: float
     arm_crowd_force_n: float
-    bucket_angle_rad: np.ndarray       # q4 over its range
-    bucket_force_n: np.ndarray         # the bucket digging force at each q4
-    arm_angle_rad: np.ndarray          # q3 over its range
-    arm_force_n: np.ndarray            # the arm crowd force at each q3
-    reach_points_m: np.ndarray         # (n, 2) reachable K: reach, height above ground (a grid of poses)
+    bucket_angle_rad: FloatArray       # q4 over its range
+    bucket_force_n: FloatArray         # the bucket digging force at each q4
+    arm_angle_rad: FloatArray          # q3 over its range
+    arm_force_n: FloatArray            # the arm crowd force at each q3
+    reach_points_m: FloatArray         # (n, 2) reachable K: reach, height above ground (a grid of poses)
     working_pressure_pa: float
 
 
-def _tip(model: ExcavatorModel, q: np.ndarray) -> tuple[float, float]:
+def _tip(model: ExcavatorModel, q: FloatArray) -> tuple[float, float]:
     """K's reach from the slew axis and its height above ground at the joint pose q (slew 0)."""
     pos = model.bucket_tip(q, np.zeros(4))[0]
     return float(pos[1]), float(pos[2] - model.params.foundation.ground_height_m)
 
 
-def _extreme(model: ExcavatorModel, objective, starts: list[np.ndarray], bounds, constraint=None) -> float:
+def _extreme(model: ExcavatorModel, objective: Callable[[FloatArray], float], starts: list[FloatArray],
+             bounds: list[tuple[float, ...]], constraint: Callable[[FloatArray], float] | None = None) -> float:
     """The best of SLSQP runs from the grid's best poses (joint-limit bounds, optional equality)."""
     best = np.inf
     cons = [] if constraint is None else [{'type': 'eq', 'fun': constraint}]
@@ -75,7 +78,7 @@ def _extreme(model: ExcavatorModel, objective, starts: list[np.ndarray], bounds,
     return best
 
 
-def working_range(model: ExcavatorModel, *, grid: int = 25) -> tuple[dict[str, float], np.ndarray]:
+def working_range(model: ExcavatorModel, *, grid: int = 25) -> tuple[dict[str, float], FloatArray]:
     """ISO 7135's four figures (m) and the grid of reachable K positions (reach, height)."""
     if model.dof != 4:
         raise ValueError('working_range: needs the rigid-foundation model (4 DOF)')
@@ -85,10 +88,10 @@ def working_range(model: ExcavatorModel, *, grid: int = 25) -> tuple[dict[str, f
     pts = np.array([_tip(model, np.r_[0.0, p]) for p in poses])
     bounds = [tuple(lim[j]) for j in (1, 2, 3)]
 
-    def tip(x: np.ndarray) -> tuple[float, float]:
+    def tip(x: FloatArray) -> tuple[float, float]:
         return _tip(model, np.r_[0.0, x])
 
-    def starts(order: np.ndarray) -> list[np.ndarray]:
+    def starts(order: AnyArray) -> list[FloatArray]:
         return [poses[i] for i in order[:3]]
 
     near_ground = np.argsort(np.where(np.abs(pts[:, 1]) < 0.3, -pts[:, 0], np.inf))
@@ -97,7 +100,7 @@ def working_range(model: ExcavatorModel, *, grid: int = 25) -> tuple[dict[str, f
     height = -_extreme(model, lambda x: -tip(x)[1], starts(np.argsort(-pts[:, 1])), bounds)
     bucket = np.linspace(lim[3, 0], lim[3, 1], 61)
 
-    def dumped(x: np.ndarray) -> float:              # K as low as the bucket turns at the pose x = (q2, q3)
+    def dumped(x: FloatArray) -> float:              # K as low as the bucket turns at the pose x = (q2, q3)
         x = np.clip(x, [b[0] for b in bounds[:2]], [b[1] for b in bounds[:2]])
         return min(_tip(model, np.r_[0.0, x, a])[1] for a in bucket)
 
@@ -110,7 +113,7 @@ def working_range(model: ExcavatorModel, *, grid: int = 25) -> tuple[dict[str, f
 
 
 def digging_forces(model: ExcavatorModel, params: HydraulicParameters, *, samples: int = 201
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The bucket digging force over q4 and the arm crowd force over q3 at the main relief pressure (N)."""
     lim = model.joint_limits_rad
     pressure, tank = params.main_relief_pa, params.tank_pressure_pa
@@ -122,7 +125,7 @@ def digging_forces(model: ExcavatorModel, params: HydraulicParameters, *, sample
     lip = o4l / float(np.linalg.norm(model.params.tip_m))      # L = O4 + lip (K - O4)
     bucket = np.array([push[BUCKET] * abs(function_levers(model, np.r_[q0[:3], a])[BUCKET]) / o4l for a in q4])
 
-    def o3l(q: np.ndarray) -> float:
+    def o3l(q: FloatArray) -> float:
         poses = model.body_poses(q)
         o4 = poses[4].origin_m
         return float(np.linalg.norm(o4 + lip * (model.bucket_tip(q, np.zeros(4))[0] - o4) - poses[3].origin_m))

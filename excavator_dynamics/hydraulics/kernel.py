@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.kernel import njit
 from ..dynamics.packing import unpack
@@ -58,7 +59,7 @@ U0, PILOT0, UCMD0, N_STATE = NODES, NODES + 4, NODES + 8, NODES + 12
 
 
 @njit(cache=_CACHE, inline='always')
-def orifice(c, dp, dpt):
+def orifice(c: float, dp: float, dpt: float) -> tuple[float, float]:
     """Smoothed turbulent orifice flow c dp / (dp^2 + dpt^2)^(1/4) and its slope dQ/d(dp) (>= 0);
     c = C_d a sqrt(2 / rho)."""
     r = dp * dp + dpt * dpt
@@ -67,7 +68,7 @@ def orifice(c, dp, dpt):
 
 
 @njit(cache=_CACHE, inline='always')
-def _link(i, j, q, g, stiff, f, jac):
+def _link(i: int, j: int, q: float, g: float, stiff: FloatArray, f: FloatArray, jac: FloatArray) -> None:
     """Flow q (m^3/s) from node i to node j (j < 0: the tank) with slope g = dq/d(p_i - p_j); stiff (10,)
     holds each node's beta / V."""
     ci = stiff[i]
@@ -82,14 +83,14 @@ def _link(i, j, q, g, stiff, f, jac):
 
 
 @njit(cache=_CACHE)
-def workspace():
+def workspace() -> tuple[FloatArray, FloatArray, FloatArray]:
     """Scratch arrays for the kernels, made once per call from Python: the rates and their Jacobian, and
     rows for the solver, the trial pressures, the nodes' stiffness beta / V and the powers."""
     return np.empty(NODES), np.empty((NODES, NODES)), np.empty((9, NODES))
 
 
 @njit(cache=_CACHE)
-def volumes(x, sc, fp, vol):
+def volumes(x: FloatArray, sc: FloatArray, fp: FloatArray, vol: FloatArray) -> None:
     """Chamber volumes (m^3) at the strokes x into vol (10,): V_a = dead_a + A_a (s - s_min),
     V_b = dead_b + A_b (s_max - s) for a cylinder (the motor's are constant), and the pump lines' volumes."""
     for f in range(4):
@@ -101,23 +102,23 @@ def volumes(x, sc, fp, vol):
 
 
 @njit(cache=_CACHE, inline='always')
-def area_fraction(stroke, sc):
+def area_fraction(stroke: float, sc: FloatArray) -> float:
     """The fraction of a valve's full-spool area open at the spool stroke |u| (the stroke-to-area table of
     sc, interpolated linearly; zero over the overlap it starts with)."""
     n = int(sc[N_CURVE])
     if stroke <= sc[CURVE_S]:
-        return sc[CURVE_A]
+        return sc[CURVE_A]  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
     for i in range(1, n):
         s1 = sc[CURVE_S + i]
         if stroke <= s1:
             s0 = sc[CURVE_S + i - 1]
             a0 = sc[CURVE_A + i - 1]
-            return a0 + (sc[CURVE_A + i] - a0) * (stroke - s0) / (s1 - s0)
-    return sc[CURVE_A + n - 1]
+            return a0 + (sc[CURVE_A + i] - a0) * (stroke - s0) / (s1 - s0)  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
+    return sc[CURVE_A + n - 1]  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
 
 
 @njit(cache=_CACHE)
-def openings(u, sc, out):
+def openings(u: FloatArray, sc: FloatArray, out: FloatArray) -> None:
     """Each spool's open fraction of its valve areas, signed as the spool (u > 0: P -> a, b -> T), into out (4,)."""
     for fn in range(4):
         a = area_fraction(abs(u[fn]), sc)
@@ -125,7 +126,8 @@ def openings(u, sc, out):
 
 
 @njit(cache=_CACHE)
-def rates(p, o, xd, stiff, sc, fp, f, jac, power, flows):
+def rates(p: FloatArray, o: FloatArray, xd: FloatArray, stiff: FloatArray, sc: FloatArray, fp: FloatArray,
+          f: FloatArray, jac: FloatArray, power: FloatArray, flows: bool) -> int:
     """Into f, jac, power, with o (4,) the spools' signed open fractions (:func:`openings`), stiff (10,) =
     beta / V_i of each node (Pa/m^3: the volumes are held over a step, so the divisions are done once):
     dp/dt (10,), its Jacobian J = d(dp/dt)/dp (10, 10), the powers (W, against tank pressure):
@@ -271,7 +273,7 @@ def rates(p, o, xd, stiff, sc, fp, f, jac, power, flows):
 
 
 @njit(cache=_CACHE, inline='always')
-def _clear_jacobian(jac):
+def _clear_jacobian(jac: FloatArray) -> None:
     """Zero the entries of J the circuit can fill (each function's 2 x 2 block, its rows and columns to the
     pump lines, the pump lines' 2 x 2): the only ones :func:`_implicit_solve` reads."""
     for fn in range(4):
@@ -288,7 +290,8 @@ def _clear_jacobian(jac):
 
 
 @njit(cache=_CACHE)
-def _implicit_solve(h, jac, rhs, dp, y, z1, z2):
+def _implicit_solve(h: float, jac: FloatArray, rhs: FloatArray, dp: FloatArray, y: FloatArray, z1: FloatArray,
+                    z2: FloatArray) -> None:
     """dp with (I - h J) dp = rhs (into dp; y, z1, z2 scratch), by the circuit's structure: each function's
     two chambers couple to each other and to the two pump lines only, so the pump lines' 2 x 2 system is
     eliminated last (a Schur complement). I - h J is strictly diagonally dominant by rows (every flow takes
@@ -324,7 +327,7 @@ def _implicit_solve(h, jac, rhs, dp, y, z1, z2):
 
 
 @njit(cache=_CACHE, inline='always')
-def _advance_spools(state, h, sc):
+def _advance_spools(state: FloatArray, h: float, sc: FloatArray) -> None:
     """The levers' command through the pilot stage (first order, tau_pilot) and the spool's own lag (first
     order, tau): both exact over h for a command held over it."""
     if sc[LAG_H] != h:
@@ -342,7 +345,8 @@ def _advance_spools(state, h, sc):
 
 
 @njit(cache=_CACHE)
-def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
+def pressure_step(dt: float, substeps: int, state: FloatArray, x: FloatArray, xd: FloatArray, sc: FloatArray,
+                  fp: FloatArray, ws: tuple[FloatArray, FloatArray, FloatArray]) -> None:
     """Advance the pilot stage and spools (exact) and the pressures over dt with the strokes x and speeds
     xd held; the state is updated in place.
 
@@ -389,7 +393,7 @@ def pressure_step(dt, substeps, state, x, xd, sc, fp, ws):
 
 
 @njit(cache=_CACHE)
-def actuator_forces(p, xd, fp, out):
+def actuator_forces(p: FloatArray, xd: FloatArray, fp: FloatArray, out: FloatArray) -> None:
     """Slew torque (N m) and cylinder forces (N, positive extends) into out (4,): p_a A_a - p_b A_b minus
     friction [F_c + (F_s - F_c) exp(-(v / v_s)^2)] tanh(v / v_t) + b v (Coulomb, Stribeck, viscous)."""
     for fn in range(4):
@@ -401,7 +405,8 @@ def actuator_forces(p, xd, fp, out):
 
 
 @njit(cache=_CACHE, inline='always')
-def _strokes_into(q, qd, anchors, links, branch, ell, axes, geo, x, xd):
+def _strokes_into(q: FloatArray, qd: FloatArray, anchors: FloatArray, links: FloatArray, branch: float, ell: FloatArray,
+                  axes: FloatArray, geo: FloatArray, x: FloatArray, xd: FloatArray) -> None:
     """x (4,) = slew angle, cylinder lengths; xd (4,) their rates (rad/s, m/s), eqs. (20)-(22), (32), into
     x and xd; geo is unowned scratch of GEO_SIZE."""
     j0 = q.shape[0] - 4
@@ -421,7 +426,8 @@ GEO_SIZE = 57           # the strokes' scratch: A^r_i (5, 3, 3), s (3,), ds (3,)
 
 
 @njit(cache=_CACHE)
-def strokes_and_speeds(q, qd, anchors, links, branch, ell, axes):
+def strokes_and_speeds(q: FloatArray, qd: FloatArray, anchors: FloatArray, links: FloatArray, branch: float,
+                       ell: FloatArray, axes: FloatArray) -> tuple[FloatArray, FloatArray]:
     """x (4,) = slew angle, cylinder lengths; xd (4,) their rates (rad/s, m/s), eqs. (20)-(22), (32)."""
     geo = np.empty(GEO_SIZE)
     x = np.empty(4)
@@ -433,7 +439,9 @@ def strokes_and_speeds(q, qd, anchors, links, branch, ell, axes):
 
 
 @njit(cache=_CACHE)
-def hydraulic_update(q, qd, dt, substeps, state, actuators, sc, fp, ws, anchors, links, branch, ell, axes):
+def hydraulic_update(q: FloatArray, qd: FloatArray, dt: float, substeps: int, state: FloatArray, actuators: FloatArray,
+                     sc: FloatArray, fp: FloatArray, ws: tuple[FloatArray, FloatArray, FloatArray], anchors: FloatArray,
+                     links: FloatArray, branch: float, ell: FloatArray, axes: FloatArray) -> None:
     """One step of the circuit at the mechanical state (q, qd): spools and pressures advanced over dt, the
     actuator forces for the coming mechanical step written into `actuators` (4,)."""
     x, xd = strokes_and_speeds(q, qd, anchors, links, branch, ell, axes)
@@ -442,7 +450,9 @@ def hydraulic_update(q, qd, dt, substeps, state, actuators, sc, fp, ws, anchors,
 
 
 @njit(cache=_CACHE)
-def hydraulic_rk4_steps(q, qd, dt, steps, substeps, state, actuators, tip_force, sc, fp, bound, q_out, qd_out):
+def hydraulic_rk4_steps(q: FloatArray, qd: FloatArray, dt: float, steps: int, substeps: int, state: FloatArray,
+                        actuators: FloatArray, tip_force: FloatArray, sc: FloatArray, fp: FloatArray, bound: FloatArray,
+                        q_out: FloatArray, qd_out: FloatArray) -> None:
     """`steps` physics steps from (q, qd) into (q_out, qd_out): the circuit's update at the step's start
     state, then one RK4 step of the mechanics with the resulting actuator forces held (the force-driven
     step, unchanged). ``bound`` is the model's ``bound_parameters`` (dynamics/packing.py: one argument to

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Fields
-from ..conventions import CYLINDER_JOINTS
+from ..conventions import CYLINDER_JOINTS, FloatArray
 from ..dynamics.model_file import ModelParameters
 from .kernel import CURVE_POINTS
 
@@ -43,18 +43,18 @@ class HydraulicParameters:
     discharge_coefficient: float
     spool_time_constant_s: float         # the main spool's own lag behind its pilot pressure
     pilot_time_constant_s: float         # the pilot stage's lag behind the lever (the soft start)
-    area_curve: np.ndarray               # (2, n): spool stroke |u| -> fraction of the full-spool areas open
-    areas_m2: np.ndarray                 # (4, 2): a, b; the slew's: motor displacement x gear ratio (m^3/rad)
-    swept: np.ndarray                    # (4,) 1 for a cylinder (volumes follow the stroke), 0 for the motor
-    dead_volumes_m3: np.ndarray          # (4, 2): hoses, valve ports and the cylinder's end volumes
-    strokes_m: np.ndarray                # (4, 2): cylinder lengths at the end stops (the model file's)
-    meter_in_area_m2: np.ndarray         # (4, 2, 2) function, pump 1 / 2, P -> a (u > 0) / P -> b (u < 0);
+    area_curve: FloatArray               # (2, n): spool stroke |u| -> fraction of the full-spool areas open
+    areas_m2: FloatArray                 # (4, 2): a, b; the slew's: motor displacement x gear ratio (m^3/rad)
+    swept: FloatArray                    # (4,) 1 for a cylinder (volumes follow the stroke), 0 for the motor
+    dead_volumes_m3: FloatArray          # (4, 2): hoses, valve ports and the cylinder's end volumes
+    strokes_m: FloatArray                # (4, 2): cylinder lengths at the end stops (the model file's)
+    meter_in_area_m2: FloatArray         # (4, 2, 2) function, pump 1 / 2, P -> a (u > 0) / P -> b (u < 0);
                                          # spool fully open; 0: that pump does not feed it that way
-    meter_out_area_m2: np.ndarray        # (4, 2) a -> T (u < 0), b -> T (u > 0), spool fully open
-    port_relief_pa: np.ndarray           # (4,)
-    port_leakage_m3_s_pa: np.ndarray     # (4,) each closed work port to tank (spool clearance)
-    internal_leakage_m3_s_pa: np.ndarray  # (4,) a <-> b across the piston (motor: across the rotating group)
-    friction: np.ndarray                 # (4, 5): coulomb, static, stribeck speed, viscous, smoothing speed
+    meter_out_area_m2: FloatArray        # (4, 2) a -> T (u < 0), b -> T (u > 0), spool fully open
+    port_relief_pa: FloatArray           # (4,)
+    port_leakage_m3_s_pa: FloatArray     # (4,) each closed work port to tank (spool clearance)
+    internal_leakage_m3_s_pa: FloatArray  # (4,) a <-> b across the piston (motor: across the rotating group)
+    friction: FloatArray                 # (4, 5): coulomb, static, stribeck speed, viscous, smoothing speed
     pressure_substeps: int
 
 
@@ -62,7 +62,7 @@ def _positive(f: Fields, key: str, *, high: float | None = None) -> float:
     return f.number(key, low=0.0, high=high)
 
 
-def _friction(f: Fields, torque: bool) -> np.ndarray:
+def _friction(f: Fields, torque: bool) -> FloatArray:
     """Coulomb, static (Stribeck peak), Stribeck speed, viscous, smoothing speed; N and m/s, or N m and rad/s."""
     force, viscous, speed = ('nm', 'nm_s_rad', 'rad_s') if torque else ('n', 'n_s_m', 'm_s')
     coulomb = f.number(f'coulomb_{force}', low=0.0, strict=False)
@@ -73,15 +73,15 @@ def _friction(f: Fields, torque: bool) -> np.ndarray:
                      f.number(f'viscous_{viscous}', low=0.0, strict=False), _positive(f, f'smoothing_speed_{speed}')])
 
 
-def _areas(f: Fields, key: str, shape: tuple[int, ...]) -> np.ndarray:
+def _areas(f: Fields, key: str, shape: tuple[int, ...]) -> FloatArray:
     """Valve areas in mm^2 (>= 0) as m^2."""
     arr = f.vector(key, shape)
     if np.any(arr < 0.0):
         raise f.fail(key, f'must be >= 0, got {arr.tolist()}')
-    return arr * 1e-6
+    return arr * 1e-6  # type: ignore[no-any-return]  # numpy's stubs: Any
 
 
-def _area_curve(f: Fields) -> np.ndarray:
+def _area_curve(f: Fields) -> FloatArray:
     """The spool's stroke-to-area table (2, n): strokes rising from 0 to 1, areas from 0 to 1, never falling."""
     c = f.sub('area_curve')
     raw = c.raw('stroke')
@@ -96,7 +96,7 @@ def _area_curve(f: Fields) -> np.ndarray:
     return np.array([stroke, area])
 
 
-def _valve_port(f: Fields, row: int, out: dict[str, np.ndarray]) -> None:
+def _valve_port(f: Fields, row: int, out: dict[str, FloatArray]) -> None:
     feeds = f.sub('meter_in_area_mm2')
     out['meter_in'][row] = [_areas(feeds, f'pump_{k + 1}', (2,)) for k in range(2)]
     if not np.any(out['meter_in'][row]):
@@ -115,7 +115,7 @@ def parse_hydraulics(model: ModelParameters) -> HydraulicParameters:
     """
     h = Fields(model.raw, model.source).sub('hydraulics')
     oil, supply, valve = h.sub('oil'), h.sub('supply'), h.sub('valve')
-    rows: dict[str, np.ndarray] = {k: np.zeros(4) for k in ('relief', 'port_leak', 'internal_leak')}
+    rows: dict[str, FloatArray] = {k: np.zeros(4) for k in ('relief', 'port_leak', 'internal_leak')}
     rows['meter_in'], rows['meter_out'] = np.zeros((4, 2, 2)), np.zeros((4, 2))
     areas, dead, strokes, friction = np.zeros((4, 2)), np.zeros((4, 2)), np.zeros((4, 2)), np.zeros((4, 5))
     swept = np.array([0.0, 1.0, 1.0, 1.0])
