@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import ConfigError, config_dir, read_yaml
-from ..conventions import SOIL_RESISTANCES
+from ..conventions import SOIL_RESISTANCES, FloatArray
 from .resistance import GRAVITY_M_S2, PRESETS, SoilParameters
 
 if TYPE_CHECKING:
@@ -105,7 +105,7 @@ def _number(
     return value
 
 
-def _vector3(value: Any, name: str) -> np.ndarray:
+def _vector3(value: Any, name: str) -> FloatArray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -115,7 +115,7 @@ def _vector3(value: Any, name: str) -> np.ndarray:
     return arr
 
 
-def _unit_vector(value: Any, name: str) -> np.ndarray:
+def _unit_vector(value: Any, name: str) -> FloatArray:
     vector = _vector3(value, name)
     norm = float(np.linalg.norm(vector))
     if norm < 1e-9:

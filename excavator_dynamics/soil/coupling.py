@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import ConfigError
+from ..conventions import FloatArray
 from ..dynamics import kernel as _kernel
 from ..dynamics.jit import njit
 from ..dynamics.packing import unpack as _unpack
@@ -102,8 +103,11 @@ PAYLOAD_RESOLUTION_KG = 0.1
 
 
 @njit(cache=True)
-def _coupled_steps_kernel(q, qd, dt_s, steps, first_step, actuators, tip_force, grid, prm, state, out, bound,
-                          density, centre, base, payload_kg):
+def _coupled_steps_kernel(q: FloatArray, qd: FloatArray, dt_s: float, steps: int, first_step: int,
+                          actuators: FloatArray, tip_force: FloatArray, grid: FloatArray, prm: FloatArray,
+                          state: FloatArray, out: FloatArray, bound: FloatArray, density: float, centre: FloatArray,
+                          base: tuple[float, FloatArray, FloatArray], payload_kg: float
+                          ) -> tuple[FloatArray, FloatArray, float]:
     """``steps`` physics steps of machine and soil in one compiled call, each: the RK4 step with the
     set-valued resistance decided at its start and held over it (:func:`~.stall._soil_rk4_step`: the tip
     sticks or slides), the edge cutting or the bucket dumping at the step's start state
@@ -308,12 +312,12 @@ class SoilModel:
     def tip_force_world_n(self) -> np.ndarray:
         """The resistance at K held over the last step (or at the last :meth:`advance`), world frame (N; a
         copy)."""
-        return self._out[:3].copy()
+        return self._out[:3].copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     @property
     def tip_force_bucket_n(self) -> np.ndarray:
         """The same force in the bucket frame, A_{-1,4}ᵀ F (N; a copy)."""
-        return self._out[3:].copy()
+        return self._out[3:].copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     @property
     def terrain_heights_m(self) -> np.ndarray:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics.kernel import njit
 
 #: Length of the paper's digging cycle (s).
@@ -22,8 +23,9 @@ def digging_force_n(t_s: float) -> float:
     return 1e3 * ((2.1812 * t_s - 18.097) * t_s + 35.9936) * t_s
 
 
-def digging_resistance_n(magnitude_n: float, bucket_rotation: np.ndarray, *, theta_b_rad: float,
-                         delta_rad: float) -> np.ndarray:
+def digging_resistance_n(magnitude_n: float, bucket_rotation: FloatArray, *, theta_b_rad: float,
+                         delta_rad: float) -> FloatArray:
     """eq. (15): F_w^(4) = [0, -F_w cos(delta + theta_b), F_w sin(delta + theta_b)], rotated to the world."""
     a = delta_rad + theta_b_rad
-    return bucket_rotation @ np.array([0.0, -magnitude_n * np.cos(a), magnitude_n * np.sin(a)])
+    force: FloatArray = bucket_rotation @ np.array([0.0, -magnitude_n * np.cos(a), magnitude_n * np.sin(a)])
+    return force

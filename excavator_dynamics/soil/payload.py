@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from ..conventions import FloatArray
 from ..dynamics.jit import njit
 from .resistance import _CAP, _CUT, _OX, _OY, _OZ, _RAMP, _RATE, _SPREAD, _TILT, _W, _force_kernel
 from .terrain import _cut_kernel, _deposit_kernel
@@ -22,7 +23,8 @@ _NSTATE = 17
 
 
 @njit(cache=True)
-def _advance_kernel(p, v, R, grid, prm, state, dt_s, time_s, out):
+def _advance_kernel(p: FloatArray, v: FloatArray, R: FloatArray, grid: FloatArray, prm: FloatArray, state: FloatArray,
+                    dt_s: float, time_s: float, out: FloatArray) -> None:
     """One step of the soil with a kinematically driven tip: force and dissipation, cutting into the bucket,
     dumping out of it.
 
@@ -38,7 +40,8 @@ def _advance_kernel(p, v, R, grid, prm, state, dt_s, time_s, out):
 
 
 @njit(cache=True)
-def _bucket_step(p, R, grid, prm, state, dt_s, depth, out):
+def _bucket_step(p: FloatArray, R: FloatArray, grid: FloatArray, prm: FloatArray, state: FloatArray, dt_s: float,
+                 depth: float, out: FloatArray) -> None:
     """The force out[0:3] also in the bucket frame (out[3:6]), the depth recorded, then the edge at K = p cuts
     into the bucket or the bucket dumps."""
     for i in range(3):  # the same force in the bucket frame: A_{-1,4}^T F

@@ -41,6 +41,7 @@ from typing import NamedTuple
 
 from scipy.optimize import minimize_scalar
 
+from ..conventions import FloatArray
 from ..dynamics.jit import njit
 from .paper_force import digging_force_n
 from .terrain import _height
@@ -205,7 +206,8 @@ _MODES = {'fee': 0, 'paper': 1, 'none': 2}   # the compiled kernel's codes for S
 
 
 @njit(cache=True)
-def _magnitude_kernel(p, u, R, grid, prm, payload_m3):
+def _magnitude_kernel(p: FloatArray, u: FloatArray, R: FloatArray, grid: FloatArray, prm: FloatArray,
+                      payload_m3: float) -> tuple[float, float, float]:
     """F_w (N) of the edge at K = p moving along u (any length; zero: along the bottom b), the mean cutting
     depth (m) and the side σ = ±1 of ξ4 × t^ the bucket's face f lies on (the side of eq. (15)'s normal part,
     :func:`_resolved_into`), as (F_w, depth, σ). F_w is rate-independent: no speed enters it.
@@ -300,7 +302,8 @@ def _magnitude_kernel(p, u, R, grid, prm, payload_m3):
 
 
 @njit(cache=True, inline='always')
-def _resolved_into(fw, side, tx, ty, tz, R, prm, out):
+def _resolved_into(fw: float, side: float, tx: float, ty: float, tz: float, R: FloatArray, prm: FloatArray,
+                   out: FloatArray) -> None:
     """The resistance F_w resolved as Fig. 2 / eq. (15) against the unit direction of travel t^, into out:
     F = F_w (−cos δ t^ + sin δ n^), n^ = σ (ξ4 × t^) the normal on the side of the bucket's face, σ = `side`
     (the cavity's side, out of the cut: McKyes' wedge, docs/soil.md)."""
@@ -315,7 +318,7 @@ def _resolved_into(fw, side, tx, ty, tz, R, prm, out):
 
 
 @njit(cache=True)
-def _paper_into(R, prm, time_s, out):
+def _paper_into(R: FloatArray, prm: FloatArray, time_s: float, out: FloatArray) -> None:
     """eq. (15): F^(4) = [0, -F_w cos(δ + θb), F_w sin(δ + θb)], F_w(t) of Section 5; world: A_{-1,4} F^(4)."""
     fw = digging_force_n(time_s - prm[_T0])
     ang = math.atan2(prm[_SIN_D], prm[_COS_D]) + prm[_TB]
@@ -327,7 +330,8 @@ def _paper_into(R, prm, time_s, out):
 
 
 @njit(cache=True)
-def _force_kernel(p, v, R, grid, prm, time_s, payload_m3, out):
+def _force_kernel(p: FloatArray, v: FloatArray, R: FloatArray, grid: FloatArray, prm: FloatArray, time_s: float,
+                  payload_m3: float, out: FloatArray) -> float:
     """The soil's force at K (world, N) on a tip moving at v (a kinematically driven tip: the resistance it
     slides against, −F_w L t^, t^ = v/|v|; zero at rest, where the set-valued force is whatever holds the tip,
     :func:`~excavator_dynamics.soil.stall._set_valued_force`) into ``out``; returns the mean cutting depth (m).

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+from ..conventions import FloatArray
 from ..dynamics import kernel as _kernel
 from ..dynamics.jit import njit
 from ..dynamics.packing import unpack as _unpack
@@ -37,14 +38,14 @@ STAGE_SIZE = 66
 
 
 @njit(cache=True, inline='always')
-def _solve3_into(a, b, x):
+def _solve3_into(a: FloatArray, b: FloatArray, x: FloatArray) -> float:
     """x = a⁻¹ b for a 3 x 3 a by its adjugate; returns det(a) (x untouched when it is 0)."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
     c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
     det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
     if det == 0.0:
-        return det
+        return det  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
     c10 = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
     c11 = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
     c12 = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
@@ -55,11 +56,13 @@ def _solve3_into(a, b, x):
     x[0] = (c00 * b0 + c10 * b1 + c20 * b2) / det
     x[1] = (c01 * b0 + c11 * b1 + c21 * b2) / det
     x[2] = (c02 * b0 + c12 * b1 + c22 * b2) / det
-    return det
+    return det  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
 
 
 @njit(cache=True)
-def _set_valued_force(p, v, R, grid, prm, time_s, payload_m3, v_free, w_mat, dt_s, scratch, out):
+def _set_valued_force(p: FloatArray, v: FloatArray, R: FloatArray, grid: FloatArray, prm: FloatArray, time_s: float,
+                      payload_m3: float, v_free: FloatArray, w_mat: FloatArray, dt_s: float, scratch: FloatArray,
+                      out: FloatArray) -> tuple[float, float]:
     """The soil's force at K (world, N) for the step that starts at K = p moving at v, into ``out``:
     stick or slip as in the module's docstring, v_free = V + dt a the tip's velocity at the step's end
     without the soil, w_mat = J M⁻¹ Jᵀ; ``paper`` and ``none`` as prescribed. scratch: (24,) float64.
@@ -131,8 +134,10 @@ def _set_valued_force(p, v, R, grid, prm, time_s, payload_m3, v_free, w_mat, dt_
 
 
 @njit(cache=True)
-def _soil_rk4_step(bound, q, qd, dt_s, actuators, tip_force, ws, stage, grid, prm, state, payload_m3, time_s,
-                   q_out, qd_out):
+def _soil_rk4_step(bound: FloatArray, q: FloatArray, qd: FloatArray, dt_s: float, actuators: FloatArray,
+                   tip_force: FloatArray, ws: FloatArray, stage: FloatArray, grid: FloatArray, prm: FloatArray,
+                   state: FloatArray, payload_m3: float, time_s: float, q_out: FloatArray,
+                   qd_out: FloatArray) -> tuple[float, float]:
     """One RK4 step of the machine with the set-valued soil force decided at its start (:func:`_set_valued_force`)
     and held over it, from (q, qd) into (q_out, qd_out) (which may be q and qd). The first stage's evaluation
     gives the force too: q̈ = q̈_free + M⁻¹ Jᵀ F, so the step costs the four evaluations of a plain RK4 step
@@ -236,7 +241,9 @@ def _soil_rk4_step(bound, q, qd, dt_s, actuators, tip_force, ws, stage, grid, pr
 
 
 @njit(cache=True)
-def _rk4_from_first_stage(bound, q, qd, dt, actuators, tip_force, ws, k1v, q_out, qd_out):
+def _rk4_from_first_stage(bound: FloatArray, q: FloatArray, qd: FloatArray, dt: float, actuators: FloatArray,
+                          tip_force: FloatArray, ws: FloatArray, k1v: FloatArray, q_out: FloatArray,
+                          qd_out: FloatArray) -> None:
     """The rest of one classical RK4 step (kernel._rk4_into's) given its first stage's q̈ k1v."""
     n = q.shape[0]
     _, _, _, _, _, o = _kernel._solve_views(ws, n)

@@ -10,11 +10,12 @@ import math
 
 import numpy as np
 
+from ..conventions import AnyArray, FloatArray
 from ..dynamics.jit import njit
 
 
 @njit(cache=True)
-def _height(grid, geo, x, y):
+def _height(grid: FloatArray, geo: FloatArray, x: float, y: float) -> float:
     """Bilinear surface height at (x, y); -inf off the grid (no soil there)."""
     fx = (x - geo[0]) / geo[2]
     fy = (y - geo[1]) / geo[2]
@@ -26,14 +27,16 @@ def _height(grid, geo, x, y):
     iy = min(int(fy), ny - 2)
     sx = fx - ix
     sy = fy - iy
-    return (grid[ix, iy] * (1.0 - sx) + grid[ix + 1, iy] * sx) * (1.0 - sy) + (
+    # an array element: Any to numpy's stubs
+    return (grid[ix, iy] * (1.0 - sx) + grid[ix + 1, iy] * sx) * (1.0 - sy) + (  # type: ignore[no-any-return]
         grid[ix, iy + 1] * (1.0 - sx) + grid[ix + 1, iy + 1] * sx
     ) * sy
 
 
 
 @njit(cache=True)
-def _cut_kernel(p, R, grid, geo, width, max_volume):
+def _cut_kernel(p: FloatArray, R: FloatArray, grid: FloatArray, geo: FloatArray, width: float,
+                max_volume: float) -> float:
     """Lower the surface under the cutting edge to the edge's height; returns the volume cut (m³).
 
     The edge (width ``width`` along ξ4, centre K) sweeps a band one cell long along the horizontal
@@ -84,11 +87,11 @@ def _cut_kernel(p, R, grid, geo, width, max_volume):
                             total += dh
                         else:
                             grid[i, j] -= dh * scale
-    return total * r * r * scale
+    return total * r * r * scale  # type: ignore[no-any-return]  # an array element: Any to numpy's stubs
 
 
 @njit(cache=True)
-def _deposit_kernel(grid, geo, x, y, radius, volume):
+def _deposit_kernel(grid: FloatArray, geo: FloatArray, x: float, y: float, radius: float, volume: float) -> float:
     """Spread ``volume`` (m³) evenly over the nodes within ``radius`` of (x, y).
 
     Returns the volume that landed (0 if the disc misses the grid).
@@ -178,8 +181,8 @@ class Terrain:
 
     def cut(
         self,
-        edge_centre_m: np.ndarray,
-        bucket_rotation: np.ndarray,
+        edge_centre_m: FloatArray,
+        bucket_rotation: FloatArray,
         width_m: float,
         *,
         max_volume_m3: float = math.inf,
@@ -212,7 +215,7 @@ class Terrain:
             )
         )
 
-    def points(self, *, stride: int = 1) -> np.ndarray:
+    def points(self, *, stride: int = 1) -> AnyArray:
         """The surface as an (N, 3) float32 array of nodes [x, y, z] (m, Oxyz), every ``stride``-th.
 
         For recording and for the node's terrain PointCloud2 (convert to REP 103 there).
