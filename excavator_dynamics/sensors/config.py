@@ -179,6 +179,7 @@ def _axis(f: Fields, preset: AxisErrors, key: str) -> AxisErrors:
     values = {}
     for name in AxisErrors.names():
         if name in given:
+            assert sub is not None                      # given names it: not empty
             values[name] = sub.number(name, low=0.0, strict=name in ('bias_correlation_time_s', 'range'))
         else:
             values[name] = getattr(preset, name)

@@ -72,23 +72,26 @@ class SensorSuite:
         groups = []
         c = config
         if c.imu.enabled and c.imu.mounts:
-            self.imus = ImuArray(c.imu, model, imu_seed)
+            imus = self.imus = ImuArray(c.imu, model, imu_seed)
             groups.append(_Group('imu', period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
                                  round(c.imu.latency_s * 1e9),
-                                 lambda t, x: self.imus.sample(t, x.q, x.qd, x.qdd)))
+                                 lambda t, x: imus.sample(t, x.q, x.qd, x.qdd)))
         if c.gnss.enabled:
-            self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
+            gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
             groups.append(_Group('gnss', period_steps(c.gnss.rate_hz, physics_rate_hz,
                                                       f'{c.source}: sensors.gnss.rate_hz'),
-                                 round(c.gnss.latency_s * 1e9), lambda t, x: self.gnss.sample(t, x.q)))
+                                 round(c.gnss.latency_s * 1e9), lambda t, x: gnss.sample(t, x.q)))
         if c.hydraulic.enabled and hydraulic:
-            self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
+            transducers = self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
+
+            def sample_hydraulic(t: int, x: SensorInputs) -> list[Any]:
+                if x.chamber_pressures_pa is None or x.cylinder_lengths_m is None:
+                    raise ValueError('hydraulic sensors: the inputs carry no chamber pressures or cylinder lengths')
+                return transducers.sample(t, x.chamber_pressures_pa, x.pump_pressure_pa, x.cylinder_lengths_m)
             groups.append(_Group('hydraulic', period_steps(c.hydraulic.rate_hz, physics_rate_hz,
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
-                                 round(c.hydraulic.latency_s * 1e9),
-                                 lambda t, x: self.transducers.sample(t, x.chamber_pressures_pa, x.pump_pressure_pa,
-                                                                      x.cylinder_lengths_m)))
+                                 round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
         self.needs_accelerations = self.imus is not None
         self._pending: deque[tuple[int, Any]] = deque()      # (release time ns, sample), in release order
@@ -148,7 +151,7 @@ class SensorSuite:
         self.sample_count += n
         return n
 
-    def release(self, now_ns: int) -> list:
+    def release(self, now_ns: int) -> list[Any]:
         """The samples whose latency has passed at ``now_ns``, oldest release first."""
         out = []
         pending = self._pending

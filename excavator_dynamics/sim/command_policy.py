@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics.kernel import njit
 from .simulator import Simulator
 
@@ -24,9 +25,9 @@ TIMEOUT_POLICIES = ('hold', 'zero')
 DIVERGENCE_POLICIES = ('reset', 'pause')
 
 #: ``on_applied(step, slew_torque_nm, cylinder_forces_n)``: told of every command handed to the simulator.
-AppliedHook = Callable[[int, float, np.ndarray], None]
+AppliedHook = Callable[[int, float, FloatArray], None]
 #: ``on_valves_applied(step, spools)``: told of every spool command (slew, boom, arm, bucket) handed to it.
-ValvesAppliedHook = Callable[[int, np.ndarray], None]
+ValvesAppliedHook = Callable[[int, FloatArray], None]
 
 
 class CommandPolicy:
@@ -48,8 +49,8 @@ class CommandPolicy:
     def __init__(self, sim: Simulator, *, timeout_steps: int = 0, timeout_policy: str = 'hold',
                  hold_frequency_hz: float = 2.0, hold_damping_ratio: float = 1.0,
                  on_applied: AppliedHook | None = None, on_valves_applied: ValvesAppliedHook | None = None,
-                 slew_torque_limit_nm: float = math.inf, cylinder_force_limits_n: np.ndarray | None = None,
-                 on_hold_saturated: Callable[[np.ndarray], None] | None = None) -> None:
+                 slew_torque_limit_nm: float = math.inf, cylinder_force_limits_n: FloatArray | None = None,
+                 on_hold_saturated: Callable[[FloatArray], None] | None = None) -> None:
         if timeout_policy not in TIMEOUT_POLICIES:
             raise ValueError(f'CommandPolicy: timeout_policy {timeout_policy!r} is not one of '
                              f'{", ".join(TIMEOUT_POLICIES)}')
@@ -83,8 +84,8 @@ class CommandPolicy:
         self.sim = sim
 
     # -- live commands --------------------------------------------------------------------------------
-    def apply(self, slew_torque_nm: float | None, cylinder_forces_n: np.ndarray | None,
-              spools: np.ndarray | None = None) -> None:
+    def apply(self, slew_torque_nm: float | None, cylinder_forces_n: FloatArray | None,
+              spools: FloatArray | None = None) -> None:
         """A live command: the given parts replace the last live command's; applies from the next step.
 
         ``spools`` (slew, boom, arm, bucket) is the command of a hydraulic simulator, the forces that of a
@@ -169,7 +170,7 @@ class CommandPolicy:
         self._hold_kd = inertia * 2.0 * self.hold_zeta * self.hold_wn
 
     @property
-    def held_pose(self) -> np.ndarray | None:
+    def held_pose(self) -> FloatArray | None:
         """The joint pose the hold policy holds (rad), or None while a live command drives the machine (and
         on a hydraulic simulator, where the closed valves hold it)."""
         return self._hold_q.copy() if (self.fallback_active and self.timeout_policy == 'hold'
@@ -189,20 +190,21 @@ class CommandPolicy:
             np.clip(hold, -limits, limits, out=hold)
         self._command(hold[0], hold[1:])
 
-    def _command(self, slew_torque_nm: float, cylinder_forces_n: np.ndarray) -> None:
+    def _command(self, slew_torque_nm: float, cylinder_forces_n: FloatArray) -> None:
         self.sim.command(slew_torque_nm=slew_torque_nm, cylinder_forces_n=cylinder_forces_n)
         if self.on_applied is not None:
             self.on_applied(self.sim.step_count, slew_torque_nm, cylinder_forces_n)
 
 
-    def _valves(self, spools: np.ndarray) -> None:
+    def _valves(self, spools: FloatArray) -> None:
         self.sim.valve_command(spools)
         if self.on_valves_applied is not None:
             self.on_valves_applied(self.sim.step_count, spools)
 
 
 @njit(cache=True)
-def _hold_kernel(q, qd, hold_q, kp, kd, slew0, cyl0, inv_arm, out):
+def _hold_kernel(q: FloatArray, qd: FloatArray, hold_q: FloatArray, kp: FloatArray, kd: FloatArray, slew0: float,
+                 cyl0: FloatArray, inv_arm: FloatArray, out: FloatArray) -> None:
     """The hold law (:meth:`CommandPolicy.engage_fallback`) in one compiled call: tau = kp (q* - q) - kd qd on
     the joints (the last four coordinates), out = (slew0 + tau_1, cyl0_i + tau_i+1 / (ds_i/dq_i+1))."""
     j0 = q.shape[0] - 4
@@ -213,7 +215,7 @@ def _hold_kernel(q, qd, hold_q, kp, kd, slew0, cyl0, inv_arm, out):
 
 
 @njit(cache=True)
-def _speed2(q, qd):
+def _speed2(q: FloatArray, qd: FloatArray) -> float:
     """|qd|^2, or NaN if q or qd is not finite."""
     speed2 = 0.0
     for i in range(qd.shape[0]):

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.packing import unpack
 from ..hydraulics import function_levers, spool_for_area
@@ -30,7 +31,7 @@ def digging_cycle_reference() -> JointReference:
     return REFERENCE
 
 
-def _full(model: Any, q_joints: np.ndarray) -> np.ndarray:
+def _full(model: Any, q_joints: FloatArray) -> FloatArray:
     """Joint values in a generalized-coordinate vector (base coordinates zero on the deformable foundation)."""
     if model.dof == 4:
         return np.asarray(q_joints, dtype=float)
@@ -40,7 +41,7 @@ def _full(model: Any, q_joints: np.ndarray) -> np.ndarray:
 
 
 def pd_gains(model: Any, reference: JointReference | None = None, *, frequency_hz: float = 3.0,
-             damping_ratio: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+             damping_ratio: float = 1.0) -> tuple[FloatArray, FloatArray]:
     """Per-joint PD gains scaled by the joint's inertia at the reference's start pose.
 
     Returns:
@@ -53,8 +54,8 @@ def pd_gains(model: Any, reference: JointReference | None = None, *, frequency_h
     return inertia * wn ** 2, inertia * 2.0 * damping_ratio * wn
 
 
-def spool_from_joint_error(model: Any, hydraulics: Any, t_s: float, q: np.ndarray, *,
-                           reference: JointReference, gain_per_m: float) -> np.ndarray:
+def spool_from_joint_error(model: Any, hydraulics: Any, t_s: float, q: FloatArray, *,
+                           reference: JointReference, gain_per_m: float) -> FloatArray:
     """Spool positions (4,) from the joint error, with the reference's speed fed forward
     (:func:`spools_for_reference` on ``reference(t_s)``).
 
@@ -67,8 +68,8 @@ def spool_from_joint_error(model: Any, hydraulics: Any, t_s: float, q: np.ndarra
     return spools_for_reference(model, hydraulics, q, q_ref, qd_ref, gain_per_m=gain_per_m)
 
 
-def spools_for_reference(model: Any, hydraulics: Any, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray, *,
-                         gain_per_m: float) -> np.ndarray:
+def spools_for_reference(model: Any, hydraulics: Any, q: FloatArray, q_ref: FloatArray, qd_ref: FloatArray, *,
+                         gain_per_m: float) -> FloatArray:
     """Spool positions (4,) for a joint reference (q_ref, qd_ref (4,)) from the generalized coordinates q (n,):
 
         e = ds/dq (q_ref - q),  v = ds/dq qd_ref      (per function: cylinder m, m/s; the slew rad, rad/s)
@@ -87,11 +88,13 @@ def spools_for_reference(model: Any, hydraulics: Any, q: np.ndarray, q_ref: np.n
     meter_in = h.meter_in_area_m2.sum(axis=1)[np.arange(4), side]
     full = h.discharge_coefficient * meter_in * math.sqrt(2.0 * h.load_sensing_margin_pa / h.density_kg_m3)
     r = speed * area / full + gain_per_m * ds * (np.asarray(q_ref, dtype=float) - np.asarray(q, dtype=float)[j])
-    return np.sign(r) * spool_for_area(h, np.abs(r)) * (r != 0.0)
+    return np.sign(r) * spool_for_area(h, np.abs(r)) * (r != 0.0)  # type: ignore[no-any-return]  # numpy's stubs: Any
 
 
 @k.njit(cache=True, nogil=True)
-def feedforward_pd_kernel(t_s, q, qd, coefficients, duration_s, kp, kd, tip_force, out, p):
+def feedforward_pd_kernel(t_s: float, q: FloatArray, qd: FloatArray, coefficients: FloatArray, duration_s: float,
+                          kp: FloatArray, kd: FloatArray, tip_force: FloatArray, out: FloatArray,
+                          p: FloatArray) -> None:
     """The law of :func:`feedforward_pd` compiled: (slew torque, cylinder forces) into out (4,); tip_force
     (3,) the digging force fed forward (zero: none).
 
@@ -104,7 +107,9 @@ def feedforward_pd_kernel(t_s, q, qd, coefficients, duration_s, kp, kd, tip_forc
 
 
 @k.njit(cache=True, nogil=True)
-def feedforward_pd_state_kernel(q, qd, q_ref, qd_ref, qdd_ref, kp, kd, tip_force, out, p):
+def feedforward_pd_state_kernel(q: FloatArray, qd: FloatArray, q_ref: FloatArray, qd_ref: FloatArray,
+                                qdd_ref: FloatArray, kp: FloatArray, kd: FloatArray, tip_force: FloatArray,
+                                out: FloatArray, p: FloatArray) -> None:
     """The law on a reference state (q_ref, qd_ref, qdd_ref (4,)): (slew torque, cylinder forces) into out (4,)."""
     n = q.shape[0]
     j0 = n - 4
@@ -123,9 +128,9 @@ def feedforward_pd_state_kernel(q, qd, q_ref, qd_ref, qdd_ref, kp, kd, tip_force
         out[j] = tau if j == 0 else tau / ds[j - 1]        # inverse of eqs. (14), (33)
 
 
-def feedforward_pd_state(model: Any, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
-                         qdd_ref: np.ndarray, *, gains: tuple[np.ndarray, np.ndarray],
-                         tip_force_n: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+def feedforward_pd_state(model: Any, q: FloatArray, qd: FloatArray, q_ref: FloatArray, qd_ref: FloatArray,
+                         qdd_ref: FloatArray, *, gains: tuple[FloatArray, FloatArray],
+                         tip_force_n: FloatArray | None = None) -> tuple[float, FloatArray]:
     """:func:`feedforward_pd` on a reference state given at this instant (e.g. a sampled trajectory):
     ``tau = ID(q_ref, qd_ref, qdd_ref; F_K) + kp (q_ref - q) + kd (qd_ref - qd)``, then the actuators.
 
@@ -141,10 +146,10 @@ def feedforward_pd_state(model: Any, q: np.ndarray, qd: np.ndarray, q_ref: np.nd
     return float(out[0]), out[1:]
 
 
-def feedforward_pd(model: Any, t_s: float, q: np.ndarray, qd: np.ndarray, *,
+def feedforward_pd(model: Any, t_s: float, q: FloatArray, qd: FloatArray, *,
                    reference: JointReference | None = None, frequency_hz: float = 3.0,
-                   damping_ratio: float = 1.0, gains: tuple[np.ndarray, np.ndarray] | None = None,
-                   tip_force_n: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+                   damping_ratio: float = 1.0, gains: tuple[FloatArray, FloatArray] | None = None,
+                   tip_force_n: FloatArray | None = None) -> tuple[float, FloatArray]:
     """The example commander's control law: inverse-dynamics feed-forward on the reference + joint PD.
 
     ``tau = ID(q_ref, qd_ref, qdd_ref) + kp (q_ref - q) + kd (qd_ref - qd)`` on the joints, then

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from ..conventions import FloatArray
 from ..dynamics.model import ExcavatorModel
 from ..hydraulics.parameters import FUNCTION_NAMES
 from .simulator import Simulator
@@ -35,14 +36,14 @@ BOOM, ARM, BUCKET = 0, 1, 2     # cylinder index (joint index - 1)
 
 @dataclass(frozen=True)
 class Check:
-    pose: np.ndarray        # (4,) joint positions at the start, rad
+    pose: FloatArray        # (4,) joint positions at the start, rad
     function: str           # the spool at full lever (hydraulics.parameters.FUNCTION_NAMES)
     lever: float            # +1 or -1
     cylinder: int           # the cylinder whose length ends the check; -1: the slew
     target: float           # the cylinder length (m) or the slew angle turned (rad) that ends it
 
 
-def _retracted(model: ExcavatorModel, q: np.ndarray, c: int) -> float:
+def _retracted(model: ExcavatorModel, q: FloatArray, c: int) -> float:
     """The joint angle of cylinder c's joint at which that cylinder is fully retracted (q otherwise as given)."""
     lim = model.joint_limits_rad[c + 1]
     lengths = []
@@ -53,7 +54,7 @@ def _retracted(model: ExcavatorModel, q: np.ndarray, c: int) -> float:
     return float(lim[int(np.argmin(lengths))])
 
 
-def _extended(model: ExcavatorModel, q: np.ndarray, c: int) -> float:
+def _extended(model: ExcavatorModel, q: FloatArray, c: int) -> float:
     lim = model.joint_limits_rad[c + 1]
     r = _retracted(model, q, c)
     return float(lim[1] if r == lim[0] else lim[0])

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER
+from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray
 from .control import feedforward_pd_state, pd_gains, spools_for_reference
 from .reference import JointReference
 from .trajectory import Reference, Tolerances, TrajectoryFollower
@@ -58,16 +58,16 @@ class ActuatorCommand:
 
     actuation: str
     slew_torque_nm: float
-    cylinder_forces_n: np.ndarray
-    spools: np.ndarray
+    cylinder_forces_n: FloatArray
+    spools: FloatArray
     saturated: bool
 
 
-def tip_force_world_n(model: Any, q: np.ndarray, tip_force_bucket_n: np.ndarray) -> np.ndarray:
+def tip_force_world_n(model: Any, q: FloatArray, tip_force_bucket_n: FloatArray) -> FloatArray:
     """The digging force at K from ``~/bucket_tip_wrench`` (REP 103 axes of the bucket link) in the
     paper's world frame Oxyz (N), with the bucket's rotation at q (n,)."""
     rotation = model.bucket_tip(q, np.zeros_like(q))[2]               # bucket -> world, paper frames
-    return rotation @ (R_REP_PAPER.T @ np.asarray(tip_force_bucket_n, dtype=float))
+    return rotation @ (R_REP_PAPER.T @ np.asarray(tip_force_bucket_n, dtype=float))  # type: ignore[no-any-return]
 
 
 class JointControlLaw:
@@ -106,12 +106,12 @@ class JointControlLaw:
         self.command(q0[model.joint_index], np.zeros(4), zero, tip_force_n=np.zeros(3))   # kernels loaded now
         model.bucket_tip(q0, np.zeros_like(q0))
 
-    def set_gain_pose(self, q_joints: np.ndarray) -> None:
+    def set_gain_pose(self, q_joints: FloatArray) -> None:
         """The PD gains from the mass matrix's diagonal at this pose (4,)."""
         pose = JointReference(tuple((float(v),) for v in q_joints), 1.0)
         self.gains = pd_gains(self.model, pose, frequency_hz=self.frequency_hz, damping_ratio=self.damping_ratio)
 
-    def full(self, q_joints: np.ndarray) -> np.ndarray:
+    def full(self, q_joints: FloatArray) -> FloatArray:
         """Joint values (4,) as generalized coordinates (n,): the base at zero on the deformable foundation."""
         q_joints = np.asarray(q_joints, dtype=float)
         if self.model.dof == 4:
@@ -120,8 +120,8 @@ class JointControlLaw:
         q[self.model.joint_index] = q_joints
         return q
 
-    def command(self, q: np.ndarray, qd: np.ndarray, reference: Reference, *,
-                tip_force_n: np.ndarray | None = None) -> ActuatorCommand:
+    def command(self, q: FloatArray, qd: FloatArray, reference: Reference, *,
+                tip_force_n: FloatArray | None = None) -> ActuatorCommand:
         """The command for the measured joints (q, qd (4,)) and the reference; ``tip_force_n`` the measured
         digging force at K in world axes (force actuation; None: none)."""
         qf, qdf = self.full(q), self.full(qd)
@@ -171,8 +171,8 @@ class TrajectoryController:
     def actuation(self) -> str:
         return self.law.actuation
 
-    def update(self, t_s: float, q: np.ndarray, qd: np.ndarray, *,
-               tip_force_bucket_n: np.ndarray | None = None) -> tuple[ActuatorCommand, Reference]:
+    def update(self, t_s: float, q: FloatArray, qd: FloatArray, *,
+               tip_force_bucket_n: FloatArray | None = None) -> tuple[ActuatorCommand, Reference]:
         """The command and the reference at ``t_s`` (s of sim time) for the measured joints (q, qd (4,)) and
         the digging force of ``~/bucket_tip_wrench`` (bucket axes, N; None: none)."""
         q = np.asarray(q, dtype=float)

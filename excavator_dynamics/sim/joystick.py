@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..errors import ExcavatorError
 
 #: The lever patterns (the controller's ``joy_pattern``).
@@ -62,7 +63,7 @@ def deadband(value: float, width: float) -> float:
     return 0.0 if magnitude <= 0.0 else math.copysign(magnitude / (1.0 - width), v)
 
 
-def levers(left_x: float, left_y: float, right_x: float, right_y: float, pattern: str = 'iso') -> np.ndarray:
+def levers(left_x: float, left_y: float, right_x: float, right_y: float, pattern: str = 'iso') -> FloatArray:
     """The four functions' commands (slew, boom, arm, bucket; each in the direction of +q) for the sticks
     (ROS joy convention: left and forward positive) in ``pattern`` (module docstring)."""
     if pattern == 'iso':
@@ -71,7 +72,7 @@ def levers(left_x: float, left_y: float, right_x: float, right_y: float, pattern
         boom, arm = -left_y, -right_y
     else:
         raise ValueError(f'joystick pattern {pattern!r}: choose one of {", ".join(PATTERNS)}')
-    return np.array([left_x, boom, arm, -right_x], dtype=float) + 0.0     # + 0.0: no -0.0
+    return np.array([left_x, boom, arm, -right_x], dtype=float) + 0.0  # type: ignore[no-any-return]  # + 0.0: no -0.0
 
 
 @dataclass(frozen=True)
@@ -123,9 +124,9 @@ class JoystickCommand:
     released``, ``no Joy for 0.5 s``)."""
 
     active: bool
-    levers: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    spools: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    velocities_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    levers: FloatArray = field(default_factory=lambda: np.zeros(4))
+    spools: FloatArray = field(default_factory=lambda: np.zeros(4))
+    velocities_rad_s: FloatArray = field(default_factory=lambda: np.zeros(4))
     reason: str = ''
 
 
@@ -154,7 +155,8 @@ class JoystickMapper:
         bad = [a for a, v in zip(c.axes, values, strict=True) if not math.isfinite(v)]
         if bad:
             raise JoystickError(f'axis {bad[0]} is {float(axes[bad[0]])!r}')
-        self._levers = levers(*(deadband(v, c.deadband) for v in values), pattern=c.pattern)
+        left_x, left_y, right_x, right_y = (deadband(v, c.deadband) for v in values)
+        self._levers = levers(left_x, left_y, right_x, right_y, pattern=c.pattern)
         self._enabled = bool(buttons[c.enable_button])
         self._t_s = float(now_s)
 

@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..conventions import FloatArray
+
 #: The longest batch of physics steps between two wake-ups of the physics thread (s of sim time).
 MAX_BATCH_S = 0.01
 
@@ -93,7 +95,7 @@ class PacingLoop:
         """End a paused wait now (a stop, a reset, steps asked for)."""
         self._wake.set()
 
-    def lateness_s(self) -> np.ndarray:
+    def lateness_s(self) -> FloatArray:
         """The wake-up lateness (s) in real-time mode, oldest first (at most 65536 samples): how late
         after its due wall-clock time each batch started."""
         n = min(self._lateness_n, self._lateness_s.size)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics.model import ExcavatorModel
 from ..soil.paper_force import DURATION_S, digging_force_n, digging_resistance_n
 from .reference import JointReference
@@ -27,7 +28,7 @@ Q3_RAD = 0.436
 REFERENCE = JointReference(((0.0,), (Q2_RAD,), (Q3_RAD,), (0.0, 0.0, -0.7848, 0.1744)), DURATION_S)
 
 
-def trajectory(t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def trajectory(t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The prescribed joint motion: q, qd, qdd (4,) at time t_s (held after 3 s)."""
     return REFERENCE(t_s)
 
@@ -37,21 +38,21 @@ class PaperResult:
     """The example's inverse dynamics, sampled: times (m,), q4 (m,), F_w (m,), cylinder forces (m, 3) and
     the slew torque (m,), in SI units."""
 
-    time_s: np.ndarray
-    q4_rad: np.ndarray
-    digging_force_n: np.ndarray
-    cylinder_forces_n: np.ndarray
-    slew_torque_nm: np.ndarray
+    time_s: FloatArray
+    q4_rad: FloatArray
+    digging_force_n: FloatArray
+    cylinder_forces_n: FloatArray
+    slew_torque_nm: FloatArray
 
 
-def paper_tip_force_n(model: ExcavatorModel, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+def paper_tip_force_n(model: ExcavatorModel, t_s: float, q: FloatArray, qd: FloatArray) -> FloatArray:
     """The example's digging resistance at K for the state (q, qd) at time t_s, world frame (N)."""
     rot = model.bucket_tip(q, qd)[2]
     return digging_resistance_n(digging_force_n(t_s), rot, theta_b_rad=model.params.theta_b_rad,
                                 delta_rad=model.params.delta_rad)
 
 
-def actuator_forces_at(model: ExcavatorModel, t_s: float) -> tuple[float, np.ndarray]:
+def actuator_forces_at(model: ExcavatorModel, t_s: float) -> tuple[float, FloatArray]:
     """The slew torque (N m) and cylinder forces (N) that realise the example at time t_s."""
     if model.foundation != 'rigid':
         raise ValueError('the paper example is defined on the rigid foundation')

@@ -6,11 +6,13 @@ from functools import cached_property
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics.kernel import njit
 
 
 @njit(cache=True, nogil=True)
-def evaluate_reference(coefficients, duration_s, t_s, q, qd, qdd):
+def evaluate_reference(coefficients: FloatArray, duration_s: float, t_s: float, q: FloatArray, qd: FloatArray,
+                       qdd: FloatArray) -> None:
     """q_ref, qd_ref, qdd_ref (rad, rad/s, rad/s^2) at t_s into q, qd, qdd (4,), from the coefficient
     matrix (4, degree + 1) of t^0, t^1, ...; held (qd = qdd = 0) before 0 and after duration_s."""
     t = min(max(t_s, 0.0), duration_s)
@@ -40,7 +42,7 @@ class JointReference:
     duration_s: float
 
     @cached_property
-    def coefficient_matrix(self) -> np.ndarray:
+    def coefficient_matrix(self) -> FloatArray:
         """The coefficients as a (4, degree + 1) array, zero-padded (what the compiled kernels take)."""
         width = max(len(c) for c in self.coefficients)
         out = np.zeros((4, width))
@@ -48,7 +50,7 @@ class JointReference:
             out[j, :len(c)] = c
         return out
 
-    def __call__(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Return (q_ref rad, qd_ref rad/s, qdd_ref rad/s^2) at time ``t_s``, each (4,)."""
         q, qd, qdd = np.empty(4), np.empty(4), np.empty(4)
         evaluate_reference(self.coefficient_matrix, float(self.duration_s), float(t_s), q, qd, qdd)

@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel
-from ..dynamics.packing import unpack
+from ..dynamics.packing import KernelArgs, unpack
 from ..dynamics.views import keep_alive
 from ..soil.coupling import _coupled_steps_kernel
 from ..soil.payload import _NSTATE, _S_PAYLOAD
@@ -43,8 +44,8 @@ class PDLaw:
     """
 
     reference: JointReference
-    kp_nm_rad: np.ndarray
-    kd_nm_s_rad: np.ndarray
+    kp_nm_rad: FloatArray
+    kd_nm_s_rad: FloatArray
     every_steps: int = 4
 
     @classmethod
@@ -61,17 +62,21 @@ class PDLaw:
 class RolloutResult:
     """States at steps 0..T of each case; with soil, the resistance at K and the payload too."""
 
-    q: np.ndarray                           # (N, T + 1, n)
-    qd: np.ndarray                          # (N, T + 1, n)
-    actuators: np.ndarray                   # (N, T, 4) the command applied over each step
-    tip_force_n: np.ndarray | None          # (N, T + 1, 3) world frame: [t + 1] held over step t ([0] zero)
-    payload_mass_kg: np.ndarray | None      # (N, T + 1)
+    q: FloatArray                           # (N, T + 1, n)
+    qd: FloatArray                          # (N, T + 1, n)
+    actuators: FloatArray                   # (N, T, 4) the command applied over each step
+    tip_force_n: FloatArray | None          # (N, T + 1, 3) world frame: [t + 1] held over step t ([0] zero)
+    payload_mass_kg: FloatArray | None      # (N, T + 1)
 
 
 @k.njit(cache=True, nogil=True)
-def _rollout_kernel(first, last, q0, qd0, steps, dt_s, commands, law, ref_coefficients, ref_duration_s,
-                    kp, kd, every, soil_on, grids, prm, density, payload_centre, base, args, bound,
-                    out_q, out_qd, out_act, out_tip, out_payload):
+def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, steps: int, dt_s: float,
+                    commands: FloatArray, law: bool, ref_coefficients: FloatArray, ref_duration_s: float,
+                    kp: FloatArray, kd: FloatArray, every: int, soil_on: bool, grids: FloatArray, prm: FloatArray,
+                    density: float, payload_centre: FloatArray, base: tuple[float, FloatArray, FloatArray],
+                    args: KernelArgs, bound: FloatArray,
+                    out_q: FloatArray, out_qd: FloatArray, out_act: FloatArray, out_tip: FloatArray,
+                    out_payload: FloatArray) -> None:
     """Cases first..last-1 of a rollout (see :func:`rollout`): the Simulator's step, case by case."""
     base_mass, base_com, base_inertia = base[0], base[1], base[2]
     for i in range(first, last):
@@ -122,8 +127,8 @@ def default_threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else (os.cpu_count() or 1)
 
 
-def rollout(model: ExcavatorModel, q0: np.ndarray, qd0: np.ndarray | None = None, *, steps: int,
-            rate_hz: float = 1000.0, actuators: np.ndarray | None = None, controller: PDLaw | None = None,
+def rollout(model: ExcavatorModel, q0: FloatArray, qd0: FloatArray | None = None, *, steps: int,
+            rate_hz: float = 1000.0, actuators: FloatArray | None = None, controller: PDLaw | None = None,
             soil: Any = None, threads: int | None = None) -> RolloutResult:
     """Roll N initial states T steps forward, each as a Simulator at that state would step.
 
@@ -159,6 +164,8 @@ def rollout(model: ExcavatorModel, q0: np.ndarray, qd0: np.ndarray | None = None
             raise ValueError('rollout: controller gains must be (4,) or (N, 4) and every_steps >= 1')
         coefficients, duration = ref.coefficient_matrix, float(ref.duration_s)
     else:
+        if actuators is None:
+            raise ValueError('rollout: give actuators or a controller')
         commands = np.asarray(actuators, dtype=float)
         commands = commands.reshape((1, 1, 4) if commands.ndim == 1 else
                                     (1,) + commands.shape if commands.ndim == 2 else commands.shape)

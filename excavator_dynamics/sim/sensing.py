@@ -3,15 +3,18 @@ sampled at its steps of a :class:`~excavator_dynamics.sim.stepping.SteppedSimula
 batches there), stamped with the core's sim time (monotonic across resets), from the Simulator's state."""
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .stepping import SteppedSimulation
+
+if TYPE_CHECKING:
+    from ..sensors.suite import SensorSuite
 
 
 class SuiteSampler:
     """The :class:`~excavator_dynamics.sim.stepping.Sampler` of a SensorSuite on a core."""
 
-    def __init__(self, suite: Any, core: SteppedSimulation) -> None:
+    def __init__(self, suite: SensorSuite, core: SteppedSimulation) -> None:
         self.suite, self.core = suite, core
         self.due = suite.due
         self.next_due = suite.next_due
@@ -20,12 +23,12 @@ class SuiteSampler:
         sim, accelerations = self.core.sim, self.suite.needs_accelerations
         self.suite.sample(step, self.core.time_ns(step), lambda: sim.sensor_inputs(accelerations=accelerations))
 
-    def release(self, now_ns: int) -> list:
+    def release(self, now_ns: int) -> list[Any]:
         """The samples due for publication at ``now_ns`` (their latency passed)."""
         return self.suite.release(now_ns)
 
 
-def attach_sensors(suite: Any, core: SteppedSimulation) -> SuiteSampler:
+def attach_sensors(suite: SensorSuite, core: SteppedSimulation) -> SuiteSampler:
     """Sample ``suite`` on ``core``'s steps from now on; returns the sampler (its :meth:`~SuiteSampler.release`)."""
     sampler = SuiteSampler(suite, core)
     core.sampler = sampler

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER
+from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel
 from ..dynamics.packing import unpack
@@ -87,13 +87,13 @@ _R_REP = np.ascontiguousarray(R_REP_PAPER)       # a constant of the compiled co
 
 
 @k.njit(cache=True, inline='always')
-def _rep(out, at, x0, x1, x2):
+def _rep(out: FloatArray, at: int, x0: float, x1: float, x2: float) -> None:
     """R_REP_PAPER (x0, x1, x2) into out[at:at + 3]."""
     out[at], out[at + 1], out[at + 2] = k._mv(_R_REP, x0, x1, x2)
 
 
 @k.njit(cache=True, inline='always')
-def _rep_quaternion(out, at, rot, scratch):
+def _rep_quaternion(out: FloatArray, at: int, rot: FloatArray, scratch: FloatArray) -> None:
     """The REP 103 quaternion (x, y, z, w) of the paper-frame rotation rot, R_REP rot R_REP^T, into out."""
     for i in range(3):
         for c in range(3):
@@ -107,7 +107,8 @@ def _rep_quaternion(out, at, rot, scratch):
 
 
 @k.njit(cache=True)
-def _outputs_kernel(bound, q, qd, actuators, tip_force, out):
+def _outputs_kernel(bound: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray,
+                    out: FloatArray) -> None:
     """The numbers of a Snapshot that follow from the state, the command and the held resistance, in one
     compiled call: into out in the order of OUTPUT_FIELDS, vectors in REP 103 frames. The joints' efforts
     are eqs. (14) and (33) (the slew torque, F_i ds_i/dq_i+1); K and its velocity eq. (16); the chassis's
@@ -221,7 +222,7 @@ class Simulator:
 
     @property
     def initial_q(self) -> np.ndarray:
-        return self._q0.copy()
+        return self._q0.copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Put the machine in a given state (generalized coordinates and speeds of the model)."""
@@ -264,7 +265,7 @@ class Simulator:
 
     @property
     def cylinder_forces_n(self) -> np.ndarray:
-        return self._actuators[1:].copy()
+        return self._actuators[1:].copy()  # type: ignore[no-any-return]  # numpy's stubs: Any
 
     def holding_command(self) -> tuple[float, np.ndarray]:
         """The slew torque and cylinder forces that hold the current pose at rest (gravity, soil, payload)."""
@@ -314,8 +315,10 @@ class Simulator:
         else:
             values[_OUTPUT_SIZE:] = 0.0
         depth, payload = values[_OUTPUT_SIZE:].tolist()
-        return Snapshot(self.step_count * self.dt_s, self.step_count, *[values[at] for at in _OUTPUT_SLICES],
-                        depth, payload, **(self._hydraulic_outputs() if self.hydraulics is not None else {}))
+        # mypy cannot match a spread list and dict to the Snapshot's fields
+        return Snapshot(self.step_count * self.dt_s, self.step_count,  # type: ignore[call-arg]
+                        *[values[at] for at in _OUTPUT_SLICES],  # type: ignore[arg-type]
+                        depth, payload, **(self._hydraulic_outputs() if self.hydraulics is not None else {}))  # type: ignore[arg-type]
 
     def accelerations(self) -> np.ndarray:
         """qdd (n,) at the current state under the held actuator forces and digging resistance: the
@@ -335,5 +338,6 @@ class Simulator:
 
     def _hydraulic_outputs(self) -> dict[str, object]:
         h = self.hydraulics
+        assert h is not None
         return {'chamber_pressures_pa': h.chamber_pressures_pa, 'pump_pressure_pa': h.pump_pressure_pa,
                 'pump_flow_m3_s': h.pump_flow_m3_s(), 'spool_positions': h.u.copy()}

@@ -8,14 +8,13 @@ from collections.abc import Callable
 from fractions import Fraction
 from typing import Protocol
 
-import numpy as np
-
+from ..conventions import FloatArray
 from .command_policy import DIVERGENCE_POLICIES, CommandPolicy, divergence
 from .simulator import Simulator
 
 #: ``pending(step)``: the received (slew torque, cylinder forces, spools) to apply from ``step``, each None if
 #: not received (:meth:`CommandPolicy.apply`'s arguments), or None.
-Pending = Callable[[int], 'tuple[float | None, np.ndarray | None, np.ndarray | None] | None']
+Pending = Callable[[int], 'tuple[float | None, FloatArray | None, FloatArray | None] | None']
 
 
 class Sampler(Protocol):

@@ -43,7 +43,7 @@ import itertools
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -85,6 +85,7 @@ def expand_cases(spec: Mapping[str, Any], where: str = 'sweep') -> list[dict[str
                 raise ConfigError(f'{where}.grid.{name}: must be a non-empty list of values')
             values.append(list(grid[name]))
         return [dict(zip(names, combo)) for combo in itertools.product(*values)]
+    assert random is not None                             # exactly one of grid and random (checked above)
     count = random.get('count')
     if not isinstance(count, int) or count < 1:
         raise ConfigError(f'{where}.random.count: must be an integer >= 1, got {count!r}')
@@ -120,7 +121,8 @@ def run_case(spec: Mapping[str, Any], case: Mapping[str, Any], index: int = 0,
     sc = get_scenario(spec.get('scenario', 'digging_cycle'), spec.get('scenarios_file'))
     model_path = Path(spec.get('model_file') or sc.model_file or config_dir() / 'excavator.yaml')
     data = copy.deepcopy(read_model(model_path))
-    soil_cfg: dict[str, Any] | None = copy.deepcopy(spec['soil'] if 'soil' in spec else sc.soil)
+    # a scenario's soil section is a mapping read from YAML: a dict
+    soil_cfg = cast('dict[str, Any] | None', copy.deepcopy(spec['soil'] if 'soil' in spec else sc.soil))
     control = {'frequency_hz': sc.frequency_hz, 'damping_ratio': sc.damping_ratio,
                'every_steps': sc.steps_per(sc.control_rate_hz, 'control_rate_hz')}
     for name, value in case.items():
@@ -149,6 +151,7 @@ def run_case(spec: Mapping[str, Any], case: Mapping[str, Any], index: int = 0,
     duration = float(spec.get('duration_s', sc.duration_s))
     steps = round(duration * sc.rate_hz)
     res = rollout(model, q0, steps=steps, rate_hz=sc.rate_hz, controller=law, soil=soil, threads=threads)
+    tip_force_n, payload_kg = res.tip_force_n, res.payload_mass_kg      # None without soil
     times = np.arange(steps + 1) / sc.rate_hz
     q_ref = np.array([sc.reference(t)[0] for t in times])
     j = model.joint_index
@@ -167,8 +170,9 @@ def run_case(spec: Mapping[str, Any], case: Mapping[str, Any], index: int = 0,
             'max_arm_force_n': float(np.max(np.abs(res.actuators[i, :, 2]))),
             'max_bucket_force_n': float(np.max(np.abs(res.actuators[i, :, 3]))),
             'final_tip_y_m': float(tip[1]), 'final_tip_z_m': float(tip[2]),
-            'peak_tip_force_n': float(np.max(np.linalg.norm(res.tip_force_n[i], axis=1))) if soil else 0.0,
-            'final_payload_kg': float(res.payload_mass_kg[i, -1]) if soil else 0.0,
+            'peak_tip_force_n': (float(np.max(np.linalg.norm(tip_force_n[i], axis=1)))
+                                 if soil and tip_force_n is not None else 0.0),
+            'final_payload_kg': float(payload_kg[i, -1]) if soil and payload_kg is not None else 0.0,
         })
         rows.append(row)
     return rows

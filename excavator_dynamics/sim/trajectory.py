@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conventions import JOINT_NAMES
+from ..conventions import JOINT_NAMES, FloatArray
 from ..errors import ExcavatorError
 from .reference import JointReference
 
@@ -105,7 +105,7 @@ def trajectory_from_reference(reference: JointReference, *, dt_s: float = 0.1,
     return JointTrajectory(JOINT_NAMES, tuple(points), start_time_s)
 
 
-def _reference_end(reference: JointReference) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _reference_end(reference: JointReference) -> tuple[FloatArray, FloatArray, FloatArray]:
     c = reference.coefficient_matrix
     t = reference.duration_s
     powers = np.arange(c.shape[1])
@@ -115,7 +115,7 @@ def _reference_end(reference: JointReference) -> tuple[np.ndarray, np.ndarray, n
     return q, qd, qdd
 
 
-def validate_trajectory(trajectory: JointTrajectory, *, limits_rad: np.ndarray,
+def validate_trajectory(trajectory: JointTrajectory, *, limits_rad: FloatArray,
                         joint_names: Sequence[str] = JOINT_NAMES, now_s: float | None = None) -> None:
     """Refuse a trajectory that cannot be followed, with the first reason found, in one line.
 
@@ -175,8 +175,8 @@ def validate_trajectory(trajectory: JointTrajectory, *, limits_rad: np.ndarray,
                               f'in the past (now {now_s:.6g} s)')
 
 
-def segment_coefficients(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
-                         a1: np.ndarray, duration_s: float, kind: str) -> np.ndarray:
+def segment_coefficients(p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1: FloatArray,
+                         a1: FloatArray, duration_s: float, kind: str) -> FloatArray:
     """The polynomial (coefficients of tau^0 .. tau^5, one row per joint) from (p0, v0, a0) at tau = 0 to
     (p1, v1, a1) at tau = ``duration_s``: ``linear`` (p only), ``cubic`` (Hermite: p, v) or ``quintic``
     (p, v, a); the values the kind does not use are ignored."""
@@ -204,7 +204,7 @@ def segment_coefficients(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.
 _POWERS = np.arange(6)
 
 
-def evaluate_polynomial(c: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def evaluate_polynomial(c: FloatArray, tau: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(p, v, a) of the polynomials ``c`` (rows of tau^0 .. tau^5) at tau."""
     tp = tau ** _POWERS
     p = c @ tp
@@ -217,9 +217,9 @@ def evaluate_polynomial(c: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarr
 class Reference:
     """The joint reference at a time: positions (rad), velocities (rad/s), accelerations (rad/s^2), (4,)."""
 
-    positions_rad: np.ndarray
-    velocities_rad_s: np.ndarray
-    accelerations_rad_s2: np.ndarray
+    positions_rad: FloatArray
+    velocities_rad_s: FloatArray
+    accelerations_rad_s2: FloatArray
 
 
 @dataclass
@@ -247,10 +247,10 @@ class FollowerStatus:
 class _Active:
     """A trajectory being followed: knots (m + 1,) in absolute s, coefficients (m, 4, 6)."""
 
-    knots: np.ndarray
-    coefficients: np.ndarray
-    end: np.ndarray                      # the last point's positions (4,), held after the end
-    joints: np.ndarray                   # (4,) bool: named by the trajectory
+    knots: FloatArray
+    coefficients: FloatArray
+    end: FloatArray                      # the last point's positions (4,), held after the end
+    joints: FloatArray                   # (4,) bool: named by the trajectory
     start_s: float
     end_s: float
     segment: int = 0
@@ -272,18 +272,18 @@ class TrajectoryFollower:
         joint_names: the joints, in the order of every array here.
     """
 
-    def __init__(self, limits_rad: np.ndarray, *, tolerances: Tolerances | None = None,
+    def __init__(self, limits_rad: FloatArray, *, tolerances: Tolerances | None = None,
                  velocity_timeout_s: float = 0.5, joint_names: Sequence[str] = JOINT_NAMES) -> None:
         self.limits_rad = np.asarray(limits_rad, dtype=float).reshape(4, 2)
         self.tolerances = tolerances or Tolerances()
         self.velocity_timeout_s = float(velocity_timeout_s)
         self.joint_names = tuple(joint_names)
         self.status = FollowerStatus()
-        self._hold: np.ndarray | None = None         # the held pose (4,), or None before the first sample
+        self._hold: FloatArray | None = None         # the held pose (4,), or None before the first sample
         self._active: _Active | None = None
         self._pending: _Pending | None = None
-        self._position: np.ndarray | None = None      # position command
-        self._velocity: np.ndarray | None = None      # velocity command
+        self._position: FloatArray | None = None      # position command
+        self._velocity: FloatArray | None = None      # velocity command
         self._velocity_anchor = np.zeros(4)
         self._velocity_t_s = 0.0
         self._last: Reference | None = None
@@ -351,7 +351,7 @@ class TrajectoryFollower:
         if p is not None:
             self._hold_at(p)
 
-    def _four(self, values: Sequence[float], what: str) -> np.ndarray:
+    def _four(self, values: Sequence[float], what: str) -> FloatArray:
         v = np.asarray(values, dtype=float).ravel()
         if v.shape != (4,):
             raise TrajectoryError(f'{what}: {v.size} values for the 4 joints ({", ".join(self.joint_names)})')
@@ -361,7 +361,7 @@ class TrajectoryFollower:
         return v
 
     # ------------------------------------------------------------------ output
-    def sample(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> Reference:
+    def sample(self, t_s: float, q: FloatArray, qd: FloatArray) -> Reference:
         """The reference at time ``t_s`` given the measured joint positions and velocities (4,) (to start
         trajectories from, to hold, and for the tolerances)."""
         q = np.asarray(q, dtype=float)
@@ -394,7 +394,7 @@ class TrajectoryFollower:
             s.mode, s.result, s.reason = new
             s.changes += 1
 
-    def _hold_at(self, q: np.ndarray) -> None:
+    def _hold_at(self, q: FloatArray) -> None:
         self._hold = np.asarray(q, dtype=float).copy()
         self._set_status('holding')
 
@@ -403,7 +403,7 @@ class TrajectoryFollower:
             self._active = None
             self._set_status(self.status.mode, result, reason)
 
-    def _activate(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> None:
+    def _activate(self, t_s: float, q: FloatArray, qd: FloatArray) -> None:
         pending, self._pending = self._pending, None
         assert pending is not None
         traj = pending.trajectory
@@ -427,11 +427,11 @@ class TrajectoryFollower:
         a = np.where(named, a, 0.0)
         zeros = np.zeros(4)
 
-        def full(values: tuple[float, ...], fill: np.ndarray) -> np.ndarray:
+        def full(values: tuple[float, ...], fill: FloatArray) -> FloatArray:
             out = fill.copy()
             if values:
                 out[index] = values
-            return out
+            return out  # type: ignore[no-any-return]  # numpy's stubs: Any
 
         knots = [t_s]
         coefs = []
@@ -468,7 +468,7 @@ class TrajectoryFollower:
         p, v, a = evaluate_polynomial(act.coefficients[k], t_s - act.knots[k])
         return Reference(p, v, a)
 
-    def _follow(self, t_s: float, q: np.ndarray) -> Reference:
+    def _follow(self, t_s: float, q: FloatArray) -> Reference:
         act = self._active
         assert act is not None
         ref = self._reference_at(t_s)
@@ -481,6 +481,7 @@ class TrajectoryFollower:
                 j = int(bad[0])
                 self._abort(q, f'path tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > '
                                f'{path[j]:g} rad at t = {t_s:.3f} s')
+                assert self._hold is not None               # set by _abort
                 return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
             return ref
         goal = np.asarray(tol.goal_rad, dtype=float)
@@ -495,15 +496,16 @@ class TrajectoryFollower:
             j = int(bad[0])
             self._abort(q, f'goal tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > {goal[j]:g} rad '
                            f'{t_s - act.end_s:.3f} s after the end (goal_time {tol.goal_time_s:g} s)')
+            assert self._hold is not None                   # set by _abort
             return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
         return ref
 
-    def _abort(self, q: np.ndarray, reason: str) -> None:
+    def _abort(self, q: FloatArray, reason: str) -> None:
         self._active = None
         self._hold = np.asarray(q, dtype=float).copy()
         self._set_status('holding', 'aborted', reason)
 
-    def _velocity_positions(self, t_s: float) -> np.ndarray:
+    def _velocity_positions(self, t_s: float) -> FloatArray:
         assert self._velocity is not None
         p = self._velocity_anchor + self._velocity * max(0.0, t_s - self._velocity_t_s)
         return np.clip(p, self.limits_rad[:, 0], self.limits_rad[:, 1])

@@ -77,13 +77,14 @@ def run_job(name: str) -> float:
         terms(q, qd, model.bound_parameters, np.empty(k.workspace_size(n)), np.empty((n, n)),
               np.empty(n), np.empty((3, n)), np.empty(3))
     elif what == 'control':
-        model.inverse_dynamics(q, qd, qd, tip_force_n=[0.0, 0.0, 0.0])
+        model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
         model.bucket_tip(q, qd)
         feedforward_pd(model, 0.0, q, qd)                  # the commander's law
     else:
         resistance, _, actuation = what.partition('/')
         soil = None if resistance == 'none' else load_soil(model, overrides={'resistance': resistance})
-        sim = Simulator(model, soil=soil, actuation=actuation)   # compiles the step's kernels
+        # SoilCoupling declares settable attributes, SoilModel has read-only properties: the protocol's to fix
+        sim = Simulator(model, soil=soil, actuation=actuation)   # type: ignore[arg-type]  # compiles the step's kernels
         sim.step(2)
         sim.snapshot()
         CommandPolicy(sim).engage_fallback()              # the node's hold law
