@@ -95,6 +95,7 @@ class ExcavatorModel:
 
     joint_names: tuple[str, ...] = JOINT_NAMES
     cylinder_names: tuple[str, ...] = CYLINDER_NAMES
+    _bound: np.ndarray                      # the parameters in one array (packing.py), set by _pack
 
     def __init__(self, params: ModelParameters, *, foundation: str = 'rigid',
                  soil_foundation: str = 'winkler') -> None:

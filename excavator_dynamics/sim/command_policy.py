@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..conventions import DIVERGENCE_POLICIES, TIMEOUT_POLICIES, FloatArray  # noqa: F401  (the policies: spelled out in conventions)
+from ..conventions import TIMEOUT_POLICIES, FloatArray
 from ..dynamics.kernel import njit
 from .simulator import Simulator
 

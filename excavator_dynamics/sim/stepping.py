@@ -8,8 +8,8 @@ from collections.abc import Callable
 from fractions import Fraction
 from typing import Protocol
 
-from ..conventions import FloatArray
-from .command_policy import DIVERGENCE_POLICIES, CommandPolicy, divergence
+from ..conventions import DIVERGENCE_POLICIES, FloatArray
+from .command_policy import CommandPolicy, divergence
 from .simulator import Simulator
 
 #: ``pending(step)``: the received (slew torque, cylinder forces, spools) to apply from ``step``, each None if
