@@ -93,17 +93,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .ros.demo import run_demo, run_trajectory_demo
+    from .ros.demo import bound_for, run_demo, run_trajectory_demo
 
-    if args.trajectory:
+    bound_rad = bound_for(args.actuation) if args.bound_rad is None else args.bound_rad
+    if not args.commander:
+        if args.frequency_hz is not None:
+            raise ExcavatorError('demo: --frequency-hz is the example commander\'s PD: add --commander')
         summary = run_trajectory_demo(real_time_factor=args.real_time_factor, foundation=args.foundation,
-                                      soil_resistance=args.soil, actuation=args.actuation,
-                                      bound_rad=args.bound_rad)
+                                      soil_resistance=args.soil, actuation=args.actuation, bound_rad=bound_rad)
         return 0 if summary.within_bound else 1
     if args.actuation != 'force':
-        raise ExcavatorError('demo: --actuation hydraulic needs --trajectory (the commander drives forces)')
+        raise ExcavatorError('demo: the example commander drives forces: --commander takes no --actuation hydraulic')
     summary = run_demo(real_time_factor=args.real_time_factor, foundation=args.foundation,
-                       soil_resistance=args.soil, frequency_hz=args.frequency_hz, bound_rad=args.bound_rad)
+                       soil_resistance=args.soil, frequency_hz=args.frequency_hz or 3.0, bound_rad=bound_rad)
     return 0 if summary.within_bound else 1
 
 
@@ -240,18 +242,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scheduler', help='dask: the address of a running scheduler (default: a LocalCluster)')
     p.add_argument('--workers', type=int, default=2, help='dask LocalCluster: worker processes (default: 2)')
     p.set_defaults(func=cmd_sweep)
-    p = sub.add_parser('demo', help="the node driving the paper's digging cycle with the example commander")
+    p = sub.add_parser('demo', help="the node driving the paper's digging cycle, sent as one JointTrajectory to "
+                                    "excavator_controller (or with the example commander)")
     p.add_argument('--real-time-factor', type=float, default=1.0, help='1 = real time (default), 0 = lock-step')
     p.add_argument('--foundation', default='rigid', choices=FOUNDATIONS)
     p.add_argument('--soil', default='paper', choices=SOIL_RESISTANCES,
                    help="digging resistance (default: paper, the example's F_w(t))")
-    p.add_argument('--frequency-hz', type=float, default=3.0, help="the commander's PD frequency (default: 3)")
-    p.add_argument('--bound-rad', type=float, default=5e-3,
-                   help='bound on every joint\'s max tracking error; beyond it the demo exits 1 (default: 5e-3)')
-    p.add_argument('--trajectory', action='store_true',
-                   help='send the cycle as one JointTrajectory to the excavator_controller node instead')
-    p.add_argument('--actuation', default='force', choices=ACTUATIONS,
-                   help='with --trajectory: the sim\'s actuation (default: force)')
+    p.add_argument('--bound-rad', type=float,
+                   help='bound on every joint\'s max tracking error; beyond it the demo exits 1 (default: 5e-3; '
+                        'hydraulic 0.7: the cycle asks the bucket\'s valve for more flow than it passes)')
+    p.add_argument('--actuation', default='force', choices=ACTUATIONS, help='the sim\'s actuation (default: force)')
+    p.add_argument('--commander', action='store_true',
+                   help='drive the cycle with the example commander (ros/commander.py, forces) instead')
+    p.add_argument('--frequency-hz', type=float, help="with --commander: its PD's frequency (default: 3)")
     p.set_defaults(func=cmd_demo)
     p = sub.add_parser('view', help='the simulation in Foxglove (WebSocket on 127.0.0.1, no ROS needed)')
     source = p.add_mutually_exclusive_group()

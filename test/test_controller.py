@@ -228,7 +228,7 @@ def test_invalid_trajectories_are_refused_and_position_and_velocity_commands_wor
 
 
 def test_the_trajectory_demo_tracks_the_cycle_lock_step():
-    """``excavator demo --trajectory --real-time-factor 0``: the sim and the controller through DDS, each on its
+    """``excavator demo --real-time-factor 0``: the sim and the controller through DDS, each on its
     own executor, the cycle sent as one JointTrajectory; the default demo (the commander) is unchanged."""
     from excavator_dynamics.ros.demo import run_trajectory_demo
     from excavator_dynamics.testing import next_domain_id

@@ -375,7 +375,7 @@ def test_demo_says_so_in_one_line_and_exits_1_when_the_bound_is_exceeded(capsys)
     from excavator_dynamics.testing import next_domain_id
     os.environ['ROS_DOMAIN_ID'] = str(next_domain_id())
     # A PD at 200 Hz sampled at 250 Hz is unstable: lock-step, so this fails the same way on every machine.
-    assert main(['demo', '--real-time-factor', '0', '--frequency-hz', '200']) == 1
+    assert main(['demo', '--commander', '--real-time-factor', '0', '--frequency-hz', '200']) == 1
     out = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
     assert len(out) == 1 and out[0].startswith('digging cycle FAILED: max joint error'), out
 

@@ -26,16 +26,17 @@ def test_the_jobs_cover_every_configuration_and_refuse_an_unknown_one():
 
 
 def test_the_set_up_compiles_the_demos_and_the_default_nodes_kernels():
-    """``make setup`` runs ``excavator warm --demo``: the demo's configuration (run_demo's defaults) and the
-    node's (config/excavator_sim.yaml), so both start without compiling."""
+    """``make setup`` runs ``excavator warm --demo``: the demos' configurations (run_trajectory_demo's and
+    run_demo's defaults) and the node's (config/excavator_sim.yaml), so all start without compiling."""
     import inspect
 
     from excavator_dynamics.config import config_dir, read_yaml
-    from excavator_dynamics.ros.demo import run_demo
+    from excavator_dynamics.ros.demo import run_demo, run_trajectory_demo
 
-    demo = {k: v.default for k, v in inspect.signature(run_demo).parameters.items()}
+    demos = [{k: v.default for k, v in inspect.signature(run).parameters.items()}
+             for run in (run_trajectory_demo, run_demo)]
     node = read_yaml(config_dir() / 'excavator_sim.yaml')['/**/excavator_sim']['ros__parameters']
-    for conf in (demo, node):
+    for conf in (*demos, node):
         foundation, resistance, actuation = conf['foundation'], conf['soil_resistance'], conf.get('actuation', 'force')
         assert {f'terms/{foundation}', f'{resistance}/{actuation}/{foundation}'} <= set(DEMO), conf
     assert DEMO[:2] == ['terms/rigid', 'terms/deformable']       # the soil's step links both terms

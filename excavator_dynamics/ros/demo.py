@@ -1,16 +1,19 @@
-"""The README's main job: the sim node driving the paper's digging cycle through the example commander.
+"""The README's main job: the sim node driving the paper's digging cycle, sent as one JointTrajectory to
+``excavator_controller`` (:func:`run_trajectory_demo`), or through the example commander (:func:`run_demo`).
 
-Both nodes run in this process, in an rclpy context and ROS domain of their own, with DDS on loopback
+The nodes run in this process, in an rclpy context and ROS domain of their own, with DDS on loopback
 only, and talk through DDS exactly as two processes would. Each node has an executor of its own on a
 thread of its own: the sim's executor (command subscriptions, services, parameters) on a background
 thread, the commander's on the main thread, and the sim's physics on its pacing thread. Why: in one shared
 executor the commander's callback queues behind the sim's command and service callbacks, so on a slow or
 loaded machine it answers late and from stale states, and the loop diverges; with its own executor (and
-keep-last-1 on the joint states) it answers the freshest state as soon as it arrives. The commander as a
-process of its own (``excavator_commander`` against ``excavator_sim``) works the same way.
+keep-last-1 on the joint states) it answers the freshest state as soon as it arrives. The commander or
+the controller as a process of its own (``excavator_commander`` or ``excavator_controller`` against
+``excavator_sim``) works the same way.
 
-``excavator demo`` (cli.py) calls :func:`run_demo`; it prints the summary and exits 0 when every joint
-tracked within the bound, else one line saying what exceeded it, and exits 1.
+``excavator demo`` (cli.py) calls :func:`run_trajectory_demo` (``--commander``: :func:`run_demo`); it prints the
+summary and exits 0 when every joint tracked within the bound, else one line saying what exceeded it, and exits
+1.
 """
 from __future__ import annotations
 
@@ -25,6 +28,16 @@ from excavator_dynamics.ros.commander import DEFAULT_BOUND_RAD, PAPER_DURATION_S
 from excavator_dynamics.ros.node import ExcavatorSimNode
 from excavator_dynamics.ros.process import freeze_gc, loopback_only
 from excavator_dynamics.sim.paper import trajectory
+
+#: The demo's bound under hydraulic actuation (rad): the paper's 3 s cycle asks the bucket cylinder for more flow
+#: than its valve passes at full opening, so the bucket lags (0.63 rad measured lock-step, test_controller;
+#: the boom and the arm within 2.5e-3 rad); the same cycle slowed to 6 s tracks within 0.1 rad (docs/node.md).
+HYDRAULIC_BOUND_RAD = 0.7
+
+
+def bound_for(actuation: str) -> float:
+    """The demo's default bound on every joint's max tracking error (rad) under ``actuation``."""
+    return HYDRAULIC_BOUND_RAD if actuation == 'hydraulic' else DEFAULT_BOUND_RAD
 
 
 def _default_domain_id() -> int:
@@ -153,12 +166,13 @@ if __name__ == '__main__':
 def run_trajectory_demo(*, real_time_factor: float = 1.0, foundation: str = 'rigid',
                         soil_resistance: str = 'paper', actuation: str = 'force', domain_id: int | None = None,
                         timeout_s: float = 120.0, print_summary: bool = True, lockstep: bool | None = None,
-                        bound_rad: float = DEFAULT_BOUND_RAD) -> CycleSummary:
-    """``excavator demo --trajectory``: the digging cycle sent as one trajectory_msgs/JointTrajectory to the
+                        bound_rad: float | None = None) -> CycleSummary:
+    """``excavator demo``: the digging cycle sent as one trajectory_msgs/JointTrajectory to the
     ``excavator_controller`` node (ros/controller.py) instead of the example commander; the summary from the
     controller's error on every joint state until the trajectory ends (its result in the log).
 
-    Args: as :func:`run_demo`; ``actuation``: the sim's (``force`` or ``hydraulic``; the controller reads it).
+    Args: as :func:`run_demo`; ``actuation``: the sim's (``force`` or ``hydraulic``; the controller reads it);
+    ``bound_rad`` None: :func:`bound_for` the actuation.
     """
     import numpy as np
     import rclpy
@@ -220,7 +234,8 @@ def run_trajectory_demo(*, real_time_factor: float = 1.0, foundation: str = 'rig
                 times.append(ctl.now_s)
             if started and status.mode != 'following':
                 break
-        summary = CycleSummary(bound_rad=bound_rad, saturated=ctl.core.saturated_count,
+        summary = CycleSummary(bound_rad=bound_for(actuation) if bound_rad is None else bound_rad,
+                               saturated=ctl.core.saturated_count,
                                dropped_commands=sim.rejected_command_count)
         err = np.array(errors)
         summary.samples = len(err)

@@ -25,9 +25,14 @@ if TYPE_CHECKING:
 class SoilCoupling(Protocol):
     """What the simulator needs of a soil model (excavator_dynamics.soil provides one)."""
 
-    payload_mass_kg: float
-    payload_centre_m: np.ndarray
-    cutting_depth_m: float
+    @property
+    def payload_mass_kg(self) -> float: ...
+
+    @property
+    def payload_centre_m(self) -> np.ndarray: ...
+
+    @property
+    def cutting_depth_m(self) -> float: ...
 
     def resistance_force_n(self, time_s: float, tip_position_m: np.ndarray, tip_velocity_m_s: np.ndarray,
                            bucket_rotation: np.ndarray) -> np.ndarray: ...

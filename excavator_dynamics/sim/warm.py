@@ -2,7 +2,8 @@
 
 A job is a name from :func:`job_names`, each for one foundation: ``terms/<foundation>`` (the model's terms,
 ``kernel._terms_4`` or ``_terms_10``, which every other kernel links in: the most of the compile),
-``control/<foundation>`` (the example commander's law and the model calls it makes) or
+``control/<foundation>`` (the example commander's law, excavator_controller's two laws and the model calls they
+make) or
 ``<resistance>/<actuation>/<foundation>`` (a Simulator's step and snapshot with that soil resistance and
 actuation, and the node's hold law and divergence check on it). Jobs run in separate processes
 (:func:`warm`), so the two cores compile at once; each writes its kernels to numba's cache, which every later
@@ -60,6 +61,7 @@ def run_job(name: str) -> float:
     from ..soil import load_soil
     from .command_policy import CommandPolicy, divergence
     from .control import feedforward_pd
+    from .joint_controller import TrajectoryController
     from .simulator import Simulator
 
     if name not in job_names():
@@ -80,11 +82,12 @@ def run_job(name: str) -> float:
         model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
         model.bucket_tip(q, qd)
         feedforward_pd(model, 0.0, q, qd)                  # the commander's law
+        for actuation in ACTUATIONS:                       # excavator_controller's laws
+            TrajectoryController(model, actuation=actuation).update(0.0, q[model.joint_index], qd[model.joint_index])
     else:
         resistance, _, actuation = what.partition('/')
         soil = None if resistance == 'none' else load_soil(model, overrides={'resistance': resistance})
-        # SoilCoupling declares settable attributes, SoilModel has read-only properties: the protocol's to fix
-        sim = Simulator(model, soil=soil, actuation=actuation)   # type: ignore[arg-type]  # compiles the step's kernels
+        sim = Simulator(model, soil=soil, actuation=actuation)   # compiles the step's kernels
         sim.step(2)
         sim.snapshot()
         CommandPolicy(sim).engage_fallback()              # the node's hold law
