@@ -30,18 +30,21 @@ def _unset() -> list[float]:
     return [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
-def imu_msg(sample: Any) -> Imu:
-    msg = Imu()
+def imu_msg(sample: Any, msg: Imu | None = None) -> Imu:
+    """The IMU sample's message; ``msg``: one made by an earlier call for the same IMU, filled in place (its
+    frame, unset orientation and covariances are that IMU's: only the stamp and the values change)."""
+    if msg is None:
+        msg = Imu()
+        msg.header.frame_id = sample.frame_id
+        msg.orientation.w = 0.0
+        msg.orientation_covariance = _unset()
+        msg.angular_velocity_covariance = _diag(float(sample.gyro_variance))
+        msg.linear_acceleration_covariance = _diag(float(sample.accel_variance))
     stamp_from_ns(sample.stamp_ns, msg=msg.header.stamp)
-    msg.header.frame_id = sample.frame_id
-    msg.orientation.w = 0.0
-    msg.orientation_covariance = _unset()
-    w, f = sample.angular_velocity_rad_s, sample.linear_acceleration_m_s2
-    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = float(w[0]), float(w[1]), float(w[2])
-    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(f[0]), float(f[1]),
-                                                                                        float(f[2]))
-    msg.angular_velocity_covariance = _diag(float(sample.gyro_variance))
-    msg.linear_acceleration_covariance = _diag(float(sample.accel_variance))
+    w, f = sample.angular_velocity_rad_s.tolist(), sample.linear_acceleration_m_s2.tolist()
+    av, la = msg.angular_velocity, msg.linear_acceleration
+    av.x, av.y, av.z = w
+    la.x, la.y, la.z = f
     return msg
 
 
@@ -96,6 +99,10 @@ _BUILDERS = {'ImuSample': imu_msg, 'FixSample': nav_sat_fix_msg, 'HeadingSample'
              'ArraySample': array_msg, 'PressureSample': fluid_pressure_msg}
 
 
-def sensor_msg(sample: Any) -> Any:
-    """The message of any sensor sample (by its type's name)."""
-    return _BUILDERS[type(sample).__name__](sample)
+def sensor_msg(sample: Any, reuse: dict[str, Any] | None = None) -> Any:
+    """The message of any sensor sample (by its type's name). ``reuse``: the IMUs' messages by topic key, kept
+    and filled in place from the second sample on (what a publisher that serializes at once may do)."""
+    if reuse is None or type(sample).__name__ != 'ImuSample':
+        return _BUILDERS[type(sample).__name__](sample)
+    msg = reuse[sample.key] = imu_msg(sample, reuse.get(sample.key))
+    return msg

@@ -51,6 +51,15 @@ def _read_only(x: np.ndarray) -> np.ndarray:
     return x
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (m, 3) arrays (np.cross's result, without its axis handling: a fifth of its cost)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 def _vec(x: np.ndarray) -> np.ndarray:
     """x as an array for the compiled entries: an ndarray as it is (they take any layout), else float64."""
     return x if type(x) is _ARRAY else np.asarray(x, dtype=float)
@@ -336,8 +345,9 @@ class ExcavatorModel:
         eps = np.einsum('jrc,c->jr', jw[b], qdd) + eps_b[b]
         v_c = np.einsum('jrc,c->jr', jv[b], qd)
         a_c = np.einsum('jrc,c->jr', jv[b], qdd) + acc_b[b]
-        v = v_c + np.cross(w, r)
-        a = a_c + np.cross(eps, r) + np.cross(w, np.cross(w, r))
+        w_r = _cross(w, r)
+        v = v_c + w_r
+        a = a_c + _cross(eps, r) + _cross(w, w_r)
         position = r_o[b] + np.einsum('jrc,jc->jr', rot[b], points)
         return PointMotions(rot[b].copy(), position, np.einsum('jrc,jc->jr', rot[b], v),
                             np.einsum('jrc,jc->jr', rot[b], a), w.copy(), eps)

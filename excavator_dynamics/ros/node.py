@@ -532,10 +532,9 @@ class ExcavatorSimNode(Node):
         if self._sampler is not None:
             samples = self._sampler.release(t)
             if samples:
-                sent = self.publication.sensors(samples)
-                if recorder is not None:
-                    for key, msg in sent:
-                        recorder.record_raw(key, tp.BY_KEY[key].msgtype, t, serialize_message(msg))
+                def record(key: str, msg: Any) -> None:
+                    recorder.record_raw(key, tp.BY_KEY[key].msgtype, t, serialize_message(msg))
+                self.publication.sensors(samples, None if recorder is None else record)
 
     def _publish_terrain(self) -> None:
         """The soil model's terrain surface as a PointCloud2 in ``odom`` (REP 103), if there is a soil model."""

@@ -13,6 +13,7 @@ fills and publishes message objects instead.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -97,6 +98,7 @@ class StatePublication:
         self._payload = topic_type('payload_mass')()
         self._depth = topic_type('cutting_depth')()
         self._rtf = topic_type('real_time_factor')()
+        self._sensor_msgs: dict[str, Any] = {}     # the IMUs' messages, filled in place (sensors)
         self._pressures = topic_type('cylinder_pressures')()
         self._pump_p = topic_type('pump_pressure')()
         self._pump_q = topic_type('pump_flow')()
@@ -162,14 +164,14 @@ class StatePublication:
             topic = tp.BY_KEY[key]
             self.publishers[key] = node.create_publisher(_msg_class(topic.msgtype), topic.name, _qos(topic))
 
-    def sensors(self, samples: list) -> list[tuple[str, Any]]:
-        """Publish sensor samples (msg_conversions.sensors); returns (topic key, message) of each."""
-        out = []
+    def sensors(self, samples: list, sent: Callable[[str, Any], None] | None = None) -> None:
+        """Publish sensor samples (msg_conversions.sensors); ``sent(topic key, message)`` right after each
+        publish (the IMUs' messages are filled in place for the next sample: serialize them there)."""
         for sample in samples:
-            msg = mcs.sensor_msg(sample)
+            msg = mcs.sensor_msg(sample, self._sensor_msgs)
             self.publishers[sample.key].publish(msg)
-            out.append((sample.key, msg))
-        return out
+            if sent is not None:
+                sent(sample.key, msg)
 
     def terrain(self, points_m: np.ndarray, t_ns: int) -> None:
         """``~/terrain``: (N, 3) float32 points in the odom frame (REP 103)."""

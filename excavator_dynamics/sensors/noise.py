@@ -82,17 +82,20 @@ class TriadErrors:
     def apply(self, true: np.ndarray) -> np.ndarray:
         """The measured values of (3,) or (n, 3) true values at consecutive samples; advances the biases."""
         x = np.asarray(true, dtype=float)
+        if x.shape == (3,) and self.noise:          # the node's case, one sample a call: the same draws, less overhead
+            self.bias_gm = self.phi * self.bias_gm + self._gm_rng.standard_normal(3) * self._gm_drive
+            self.bias_rw = self.bias_rw + self._rw_rng.standard_normal(3) * self._rw_step
+            y1 = (self.matrix @ x + self.turn_on + self.bias_gm + self.bias_rw
+                  + self._white_rng.standard_normal(3) * self.sigma_white)
+            return quantise(np.clip(y1, -self.errors.range, self.errors.range), self.errors.resolution)
         single = x.ndim == 1
         x = x.reshape(-1, 3)
         if self.noise:
             n = x.shape[0]
             y = x @ self.matrix.T + self.turn_on
             drive = self._gm_rng.standard_normal((n, 3)) * self._gm_drive
-            if n == 1:                  # the node's case: one sample a call
-                gm = self.phi * self.bias_gm + drive
-            else:
-                from scipy.signal import lfilter
-                gm, _ = lfilter([1.0], [1.0, -self.phi], drive, axis=0, zi=(self.phi * self.bias_gm)[None, :])
+            from scipy.signal import lfilter
+            gm, _ = lfilter([1.0], [1.0, -self.phi], drive, axis=0, zi=(self.phi * self.bias_gm)[None, :])
             self.bias_gm = gm[-1].copy()
             rw = self.bias_rw + np.cumsum(self._rw_rng.standard_normal((n, 3)) * self._rw_step, axis=0)
             self.bias_rw = rw[-1].copy()

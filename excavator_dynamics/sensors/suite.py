@@ -55,7 +55,7 @@ class SensorSuite:
 
     Args:
         config: the parsed ``sensors:`` section.
-        model: the ExcavatorModel (its kinematics; give the Simulator's own copy to follow its payload).
+        model: the ExcavatorModel (its kinematics, which no payload changes: the Simulator's model).
         physics_rate_hz: the physics rate (each sensor's rate must divide it).
         hydraulic: the simulator has the hydraulic circuit (the transducers need it).
         fix_status: the GNSS fix status at start (fix, float, none).
