@@ -29,16 +29,17 @@ says so in one line at start-up.
 """
 from __future__ import annotations
 
-import importlib.util
 from typing import Any
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
@@ -47,10 +48,18 @@ import msg_conversions as mc
 from excavator_dynamics.conventions import ACTUATIONS, JOINT_NAMES
 from excavator_dynamics.recording import topics as tp
 from excavator_dynamics.ros.publication import topic_qos, topic_type
+from excavator_dynamics.sim import trajectory_action as ta
 from excavator_dynamics.sim.joint_controller import SPOOL_GAIN_PER_M, TrajectoryController
 from excavator_dynamics.sim.joystick import MAX_SPEEDS_RAD_S, JoystickConfig, JoystickError, JoystickMapper
 from excavator_dynamics.sim.trajectory import JointTrajectory, Tolerances, TrajectoryError, TrajectoryPoint
 from msg_conversions.trajectory import joint_trajectory_to_values, joint_values_msg
+
+try:                                # no wheel on the pip path: tools/build_control_msgs.sh builds it
+    from control_msgs.action import FollowJointTrajectory
+    CONTROL_MSGS_ERROR = ''
+except ImportError as exc:          # noqa: F841 - said at start-up
+    FollowJointTrajectory = None
+    CONTROL_MSGS_ERROR = str(exc) or type(exc).__name__
 
 NODE_NAME = 'excavator_controller'
 #: The joystick released under hydraulic actuation: neutral spools until every |qd| is below this (rad/s) ...
@@ -128,6 +137,7 @@ class ExcavatorController(Node):
         self.last_spools = np.zeros(4)              # the spools last sent (hydraulic)
         self.last_rejection = ''
         self._t_ns: int | None = None
+        self._q: np.ndarray | None = None          # the latest measured joints
         self._deferred: JointTrajectoryMsg | None = None
         self._status_changes = -1
         self.tip_force_bucket_n = np.zeros(3)
@@ -155,12 +165,20 @@ class ExcavatorController(Node):
                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._msgs = [JointState() for _ in range(3)]
         self.command_pubs: dict[str, Any] = {}
-        if importlib.util.find_spec('control_msgs') is None:
-            self.get_logger().info('control_msgs is not installed: no ~/follow_joint_trajectory action; send '
-                                   'trajectory_msgs/JointTrajectory on ~/joint_trajectory')
+        self._goal: _Goal | None = None             # the action goal being executed
+        self.action_server: Any = None
+        self.goal_outcomes: list[ta.GoalOutcome] = []   # every goal's end, in order
+        if FollowJointTrajectory is None:
+            self.get_logger().info(f'control_msgs is not installed ({CONTROL_MSGS_ERROR}): no '
+                                   '~/follow_joint_trajectory action; send trajectory_msgs/JointTrajectory on '
+                                   '~/joint_trajectory')
         else:
-            self.get_logger().info('control_msgs is installed, but this controller offers no '
-                                   '~/follow_joint_trajectory action yet: use ~/joint_trajectory')
+            from rclpy.action import ActionServer
+            # reentrant: a goal's execute callback waits (a coroutine) while cancels and new goals come in
+            self.action_server = ActionServer(
+                self, FollowJointTrajectory, '~/follow_joint_trajectory', execute_callback=self._execute_goal,
+                goal_callback=self._on_goal, cancel_callback=self._on_cancel,
+                callback_group=ReentrantCallbackGroup())
         self._client: Any = None
         self._asked: Any = None
         limits_given = any(p['cylinder_force_limits_n']) and p['slew_torque_limit_nm'] > 0.0
@@ -258,6 +276,7 @@ class ExcavatorController(Node):
             self._refuse('trajectory', str(exc))
             return
         self.accepted_count += 1
+        self._end_goal(ta.preempted('by a trajectory on ~/joint_trajectory'))
 
     def on_position_command(self, msg: Float64MultiArray) -> None:
         self._command(msg, 'position command', 'command_positions')
@@ -275,6 +294,7 @@ class ExcavatorController(Node):
             self._refuse(what, str(exc).removeprefix(f'{what}: '))
             return
         self.accepted_count += 1
+        self._end_goal(ta.preempted(f'by a {what}'))
 
     def on_joy(self, msg: Joy) -> None:
         """Take the sticks and the enable button (applied at the next joint state); its time is the
@@ -364,12 +384,141 @@ class ExcavatorController(Node):
         self.feedback_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, q, qd, msg=feedback))
         self.error_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad - q,
                                                 ref.velocities_rad_s - qd, msg=error))
+        self._q = q
+        if self._goal is not None:
+            self._goal_update(msg, ref, q, qd)
         status = self.core.follower.status
         if status.changes != self._status_changes:
             self._status_changes = status.changes
             self.status_pub.publish(mc.string_msg(status.line()))
-            log = self.get_logger().warning if status.result == 'aborted' else self.get_logger().info
-            log(f'at {t_s:.3f} s: {status.line()}')
+            line = f'at {t_s:.3f} s: {status.line()}'
+            if status.result == 'aborted':       # two call sites: rclpy refuses two severities at one
+                self.get_logger().warning(line)
+            else:
+                self.get_logger().info(line)
+
+    # ------------------------------------------------------------------ ~/follow_joint_trajectory
+    def _on_goal(self, goal_request: Any) -> Any:
+        """Accept every goal once the controller commands (its trajectory is checked when it executes, so a
+        refused one ends with its error code and reason); before that, reject (as JTC when inactive)."""
+        from rclpy.action import GoalResponse
+        if self.core is None or self._t_ns is None:
+            self.get_logger().warning('FollowJointTrajectory goal rejected: not commanding yet (no joint state '
+                                      'of the sim, or its parameters not read)')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_cancel(self, goal_handle: Any) -> Any:
+        """Cancel the executing goal: hold where the machine is (JTC's set_hold_position); accepted always."""
+        from rclpy.action import CancelResponse
+        goal = self._goal
+        if goal is not None and goal.handle is goal_handle and self.core is not None:
+            self._goal = None                       # before the hold: it is no preemption
+            self.core.follower.hold(self._q, reason='by a cancel request')
+            self._resolve(goal, ta.canceled())
+        return CancelResponse.ACCEPT
+
+    async def _execute_goal(self, goal_handle: Any) -> Any:
+        """Check and submit the goal's trajectory (a refused one preempts nothing), end the goal before it
+        (preempted), then wait (a coroutine: the executor goes on) until the joint states decide it."""
+        outcome = self._start_goal(goal_handle)
+        if outcome is None:
+            goal = self._goal
+            assert goal is not None
+            outcome = await goal.future
+        result = FollowJointTrajectory.Result(error_code=outcome.error_code, error_string=outcome.error_string)
+        if outcome.state == 'succeeded':
+            goal_handle.succeed()
+        elif outcome.state == 'canceled' and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        self.goal_outcomes.append(outcome)
+        line = f'FollowJointTrajectory goal {outcome.state} ({outcome.error_code}): {outcome.error_string}'
+        if outcome.state == 'aborted':
+            self.get_logger().warning(line)
+        else:
+            self.get_logger().info(line)
+        return result
+
+    def _start_goal(self, goal_handle: Any) -> ta.GoalOutcome | None:
+        goal = goal_handle.request
+        if self.core is None or self._t_ns is None:
+            return ta.GoalOutcome('aborted', ta.INVALID_GOAL, 'not commanding yet')
+        if goal.multi_dof_trajectory.joint_names or goal.multi_dof_trajectory.points:
+            return ta.GoalOutcome('aborted', ta.INVALID_GOAL, 'multi_dof_trajectory is not supported (the '
+                                  'joints are single-DOF)')
+        names, start_ns, points = joint_trajectory_to_values(goal.trajectory)
+        if not points:
+            return ta.GoalOutcome('aborted', ta.INVALID_GOAL, 'the trajectory has no points')
+
+        def values(tolerances: Any) -> list[ta.JointToleranceValues]:
+            return [ta.JointToleranceValues(t.name, t.position, t.velocity, t.acceleration) for t in tolerances]
+        d = goal.goal_time_tolerance
+        tolerances, warnings = ta.goal_tolerances(self.core.follower.tolerances, values(goal.path_tolerance),
+                                                  values(goal.goal_tolerance), d.sec + d.nanosec * 1e-9)
+        if goal.component_path_tolerance or goal.component_goal_tolerance:
+            warnings.append('component tolerances are not checked (single-DOF joints)')
+        follower = self.core.follower
+        try:                                        # checked as ~/joint_trajectory's; refused: nothing changes
+            traj = JointTrajectory(names, tuple(TrajectoryPoint(*pt) for pt in points), start_ns * 1e-9)
+            follower.submit(traj, self._t_ns * 1e-9, tolerances=tolerances)
+        except TrajectoryError as exc:
+            self._refuse('FollowJointTrajectory goal', str(exc))
+            return ta.refused(exc)
+        for line in warnings:
+            self.get_logger().warning(f'FollowJointTrajectory goal: {line}')
+        self.accepted_count += 1
+        self._end_goal(ta.preempted('by a new goal'))
+        self._goal = _Goal(goal_handle, follower.submitted, Future())
+        return None
+
+    def _end_goal(self, outcome: ta.GoalOutcome) -> None:
+        goal, self._goal = self._goal, None
+        if goal is not None:
+            self._resolve(goal, outcome)
+
+    @staticmethod
+    def _resolve(goal: _Goal, outcome: ta.GoalOutcome) -> None:
+        if not goal.future.done():
+            goal.future.set_result(outcome)
+
+    def _goal_update(self, msg: JointState, ref: Any, q: np.ndarray, qd: np.ndarray) -> None:
+        """Each joint state while a goal executes: its outcome when the follower has decided it (or it was
+        ended by the joystick, an empty trajectory ...), else the feedback."""
+        goal = self._goal
+        assert goal is not None and self.core is not None
+        status = self.core.follower.status
+        if status.trajectory == goal.trajectory:
+            outcome = ta.follower_outcome(status.result, status.reason, status.violated)
+            if outcome is not None:
+                self._end_goal(outcome)
+                return
+        fb = goal.feedback
+        fb.header.stamp = msg.header.stamp
+        if not fb.joint_names:
+            fb.joint_names = list(JOINT_NAMES)
+        fb.desired.positions = ref.positions_rad.tolist()
+        fb.desired.velocities = ref.velocities_rad_s.tolist()
+        fb.desired.accelerations = ref.accelerations_rad_s2.tolist()
+        fb.actual.positions = q.tolist()
+        fb.actual.velocities = qd.tolist()
+        fb.error.positions = (ref.positions_rad - q).tolist()
+        fb.error.velocities = (ref.velocities_rad_s - qd).tolist()
+        goal.handle.publish_feedback(fb)
+        goal.feedback_count += 1
+
+
+class _Goal:
+    """An executing goal: its handle, the follower's number of its trajectory, the future its outcome
+    resolves, the feedback message (reused)."""
+
+    def __init__(self, handle: Any, trajectory: int, future: Any) -> None:
+        self.handle = handle
+        self.trajectory = trajectory
+        self.future = future
+        self.feedback = FollowJointTrajectory.Feedback()
+        self.feedback_count = 0
 
 
 def main(args: list[str] | None = None) -> None:

@@ -44,7 +44,13 @@ from .reference import JointReference
 
 
 class TrajectoryError(ExcavatorError, ValueError):
-    """A trajectory or command refused, with the one-line reason."""
+    """A trajectory or command refused, with the one-line reason; ``kind`` says what is wrong, as
+    FollowJointTrajectory's error codes do: ``joints`` (no, unknown or repeated joints), ``old`` (a start
+    stamp with the trajectory's end in the past) or ``invalid`` (anything else)."""
+
+    def __init__(self, message: str, kind: str = 'invalid') -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -134,12 +140,12 @@ def validate_trajectory(trajectory: JointTrajectory, *, limits_rad: np.ndarray,
     names = tuple(trajectory.joint_names)
     known = tuple(joint_names)
     if not names:
-        raise TrajectoryError('the trajectory names no joints')
+        raise TrajectoryError('the trajectory names no joints', 'joints')
     for name in names:
         if name not in known:
-            raise TrajectoryError(f'unknown joint {name!r} (the joints are {", ".join(known)})')
+            raise TrajectoryError(f'unknown joint {name!r} (the joints are {", ".join(known)})', 'joints')
         if names.count(name) > 1:
-            raise TrajectoryError(f'joint {name!r} is named {names.count(name)} times')
+            raise TrajectoryError(f'joint {name!r} is named {names.count(name)} times', 'joints')
     start = trajectory.start_time_s
     if not (math.isfinite(start) and start >= 0.0):
         raise TrajectoryError(f'start time {start!r} s is not a finite time >= 0')
@@ -172,7 +178,7 @@ def validate_trajectory(trajectory: JointTrajectory, *, limits_rad: np.ndarray,
                                       f'joint\'s range [{lo:.6g}, {hi:.6g}] rad')
     if now_s is not None and start > 0.0 and trajectory.points and start + previous < now_s:
         raise TrajectoryError(f'the trajectory starts at {start:.6g} s and ends at {start + previous:.6g} s, '
-                              f'in the past (now {now_s:.6g} s)')
+                              f'in the past (now {now_s:.6g} s)', 'old')
 
 
 def segment_coefficients(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
@@ -225,13 +231,17 @@ class Reference:
 @dataclass
 class FollowerStatus:
     """What the follower does (``mode``: holding, waiting, following, position, velocity) and the outcome of
-    the last trajectory (``result``: '', succeeded, aborted, replaced, stopped) with its reason.
-    ``changes`` counts the changes (the node publishes the status on each)."""
+    the last trajectory (``result``: '', succeeded, aborted, replaced, stopped) with its reason;
+    ``trajectory``: which one (the number :meth:`TrajectoryFollower.submit` returned), ``violated``: the
+    tolerance an abort violated (``path`` or ``goal``). ``changes`` counts the changes (the node publishes
+    the status on each)."""
 
     mode: str = 'holding'
     result: str = ''
     reason: str = ''
     changes: int = 0
+    trajectory: int = 0
+    violated: str = ''
 
     def line(self) -> str:
         """One line: the mode, and the last result with its reason."""
@@ -253,6 +263,8 @@ class _Active:
     joints: np.ndarray                   # (4,) bool: named by the trajectory
     start_s: float
     end_s: float
+    tolerances: Tolerances
+    ident: int = 0
     segment: int = 0
 
 
@@ -260,6 +272,8 @@ class _Active:
 class _Pending:
     trajectory: JointTrajectory
     start_s: float
+    tolerances: Tolerances
+    ident: int
 
 
 class TrajectoryFollower:
@@ -288,19 +302,24 @@ class TrajectoryFollower:
         self._velocity_t_s = 0.0
         self._last: Reference | None = None
         self._stop_requested = False
+        self.submitted = 0                            # trajectories taken (with points): the last one's number
 
     # ------------------------------------------------------------------ inputs
-    def submit(self, trajectory: JointTrajectory, now_s: float) -> float:
+    def submit(self, trajectory: JointTrajectory, now_s: float, *, tolerances: Tolerances | None = None) -> float:
         """Take a trajectory (validated: :class:`TrajectoryError` with the reason, and nothing changes);
         it starts at its ``start_time_s``, or at ``now_s`` when that is 0. A later submission replaces one
-        that has not started yet. Returns its start time (s)."""
+        that has not started yet (its result: replaced). ``tolerances``: this trajectory's (None: the
+        follower's). Returns its start time (s); ``submitted`` is then its number (``status.trajectory``
+        names it in its result)."""
         validate_trajectory(trajectory, limits_rad=self.limits_rad, joint_names=self.joint_names, now_s=now_s)
         start = trajectory.start_time_s if trajectory.start_time_s > 0.0 else float(now_s)
         if not trajectory.points:                 # an empty trajectory: stop, hold where the machine is
-            self._pending = None
+            self._drop_pending('by an empty trajectory')
             self._stop_requested = True
             return start
-        self._pending = _Pending(trajectory, start)
+        self._drop_pending('by a new trajectory')
+        self.submitted += 1
+        self._pending = _Pending(trajectory, start, tolerances or self.tolerances, self.submitted)
         if self._active is None and self._position is None and self._velocity is None:
             self._set_status('waiting')
         return start
@@ -316,7 +335,7 @@ class TrajectoryFollower:
                 raise TrajectoryError(f'position command: {self.joint_names[j]} {value:.6g} rad is outside the '
                                       f'joint\'s range [{lo:.6g}, {hi:.6g}] rad')
         self._end_trajectory('replaced', 'by a position command')
-        self._pending = None
+        self._drop_pending('by a position command')
         self._velocity = None
         self._position = q
         self._set_status('position')
@@ -328,7 +347,7 @@ class TrajectoryFollower:
         v = self._four(velocities_rad_s, 'velocity command')
         anchor = self._last.positions_rad.copy() if self._last is not None else self._hold
         self._end_trajectory('replaced', 'by a velocity command')
-        self._pending = None
+        self._drop_pending('by a velocity command')
         self._position = None
         if anchor is not None:
             if self._velocity is not None:        # continue from where the moving reference is now
@@ -344,7 +363,7 @@ class TrajectoryFollower:
         with ``reason``), pending trajectory, position or velocity command (the joystick's release)."""
         p = None if positions_rad is None else self._four(positions_rad, 'hold')
         self._end_trajectory('stopped', reason)
-        self._pending = None
+        self._drop_pending(reason, 'stopped')
         self._position = self._velocity = None
         if p is None and self._last is not None:
             p = self._last.positions_rad
@@ -387,12 +406,24 @@ class TrajectoryFollower:
         return ref
 
     # ------------------------------------------------------------------ internals
-    def _set_status(self, mode: str, result: str | None = None, reason: str | None = None) -> None:
+    def _set_status(self, mode: str, result: str | None = None, reason: str | None = None,
+                    trajectory: int | None = None, violated: str = '') -> None:
         s = self.status
-        new = (mode, s.result if result is None else result, s.reason if reason is None else reason)
-        if new != (s.mode, s.result, s.reason):
-            s.mode, s.result, s.reason = new
+        if result is None:
+            new = (mode, s.result, s.reason, s.trajectory, s.violated)
+        else:
+            new = (mode, result, s.reason if reason is None else reason,
+                   s.trajectory if trajectory is None else trajectory, violated)
+        if new != (s.mode, s.result, s.reason, s.trajectory, s.violated):
+            s.mode, s.result, s.reason, s.trajectory, s.violated = new
             s.changes += 1
+
+    def _drop_pending(self, reason: str, result: str = 'replaced') -> None:
+        """A trajectory that has not started yet ends here (replaced or stopped, with ``reason``)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            mode = self.status.mode if self.status.mode != 'waiting' else 'holding'
+            self._set_status(mode, result, reason, pending.ident)
 
     def _hold_at(self, q: np.ndarray) -> None:
         self._hold = np.asarray(q, dtype=float).copy()
@@ -400,14 +431,15 @@ class TrajectoryFollower:
 
     def _end_trajectory(self, result: str, reason: str) -> None:
         if self._active is not None:
-            self._active = None
-            self._set_status(self.status.mode, result, reason)
+            ident, self._active = self._active.ident, None
+            self._set_status(self.status.mode, result, reason, ident)
 
     def _activate(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> None:
         pending, self._pending = self._pending, None
         assert pending is not None
         traj = pending.trajectory
         replacing = self._active is not None
+        replaced = self._active.ident if self._active is not None else 0
         if replacing:                                     # the reference's state: it stays continuous
             r = self._reference_at(t_s)
             p, v, a = r.positions_rad, r.velocities_rad_s, r.accelerations_rad_s2
@@ -452,11 +484,11 @@ class TrajectoryFollower:
             coefs.append(segment_coefficients(end, zeros, zeros, end, zeros, zeros, 1.0, 'linear'))
             knots = [knots[-1], knots[-1]]            # its end: when the goal time runs from
         self._active = _Active(np.asarray(knots, dtype=float), np.stack(coefs), end, named, pending.start_s,
-                               float(knots[-1]))
+                               float(knots[-1]), pending.tolerances, pending.ident)
         if replacing:
-            self._set_status('following', 'replaced', 'by a new trajectory')
+            self._set_status('following', 'replaced', 'by a new trajectory', replaced)
         else:
-            self._set_status('following', '', '')
+            self._set_status('following', '', '', pending.ident)
 
     def _reference_at(self, t_s: float) -> Reference:
         act = self._active
@@ -472,7 +504,7 @@ class TrajectoryFollower:
         act = self._active
         assert act is not None
         ref = self._reference_at(t_s)
-        tol = self.tolerances
+        tol = act.tolerances
         if t_s < act.end_s:
             path = np.asarray(tol.path_rad, dtype=float)
             err = np.abs(ref.positions_rad - q)
@@ -480,7 +512,7 @@ class TrajectoryFollower:
             if bad.size:
                 j = int(bad[0])
                 self._abort(q, f'path tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > '
-                               f'{path[j]:g} rad at t = {t_s:.3f} s')
+                               f'{path[j]:g} rad at t = {t_s:.3f} s', 'path')
                 return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
             return ref
         goal = np.asarray(tol.goal_rad, dtype=float)
@@ -489,19 +521,20 @@ class TrajectoryFollower:
         if not bad.size:
             self._active = None
             self._hold = act.end.copy()
-            self._set_status('holding', 'succeeded', '')
+            self._set_status('holding', 'succeeded', '', act.ident)
             return Reference(act.end.copy(), np.zeros(4), np.zeros(4))
         if tol.goal_time_s > 0.0 and t_s > act.end_s + tol.goal_time_s:
             j = int(bad[0])
             self._abort(q, f'goal tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > {goal[j]:g} rad '
-                           f'{t_s - act.end_s:.3f} s after the end (goal_time {tol.goal_time_s:g} s)')
+                           f'{t_s - act.end_s:.3f} s after the end (goal_time {tol.goal_time_s:g} s)', 'goal')
             return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
         return ref
 
-    def _abort(self, q: np.ndarray, reason: str) -> None:
-        self._active = None
+    def _abort(self, q: np.ndarray, reason: str, violated: str) -> None:
+        assert self._active is not None
+        ident, self._active = self._active.ident, None
         self._hold = np.asarray(q, dtype=float).copy()
-        self._set_status('holding', 'aborted', reason)
+        self._set_status('holding', 'aborted', reason, ident, violated)
 
     def _velocity_positions(self, t_s: float) -> np.ndarray:
         assert self._velocity is not None
