@@ -24,8 +24,19 @@ commanded. A Joy with the enable button held drives the machine in the ISO or SA
 (sim/joystick.py): under hydraulic actuation its spools go to the valves directly, bypassing the law; under
 force actuation its joint speeds feed the velocity-command path. Releasing the enable button, or
 ``joy_timeout_s`` of sim time without a Joy, is neutral (spools 0, the reference stopped), then the
-controller holds. control_msgs has no wheel here, so there is no ``~/follow_joint_trajectory`` action: the node
-says so in one line at start-up.
+controller holds.
+
+Where control_msgs imports (no wheel on the pip path: tools/build_control_msgs.sh builds it), the node also
+serves ``~/follow_joint_trajectory`` (control_msgs/action/FollowJointTrajectory), joint_trajectory_controller's
+action: each goal's trajectory checked as ``~/joint_trajectory``'s (refused: aborted at once with
+INVALID_JOINTS, OLD_HEADER_TIMESTAMP or INVALID_GOAL and the reason), its tolerances over the node's, feedback
+(desired, actual, error) on every joint state, SUCCESSFUL or PATH_/GOAL_TOLERANCE_VIOLATED; a cancel holds
+where the machine is (canceled); a new goal, ``~/joint_trajectory``, a command or the joystick preempts it
+(aborted, INVALID_GOAL, ``preempted by ...``). The rules are ROS-free (sim/trajectory_action.py); the server's
+callbacks are in a reentrant group, the execute callback a coroutine awaiting the outcome. Elsewhere the
+node says in one line at start-up that there is no action.
+
+    action ~/follow_joint_trajectory           control_msgs/action/FollowJointTrajectory (where it imports)
 """
 from __future__ import annotations
 
