@@ -9,7 +9,7 @@ PACKAGE = 'excavator_dynamics'
 # on a machine with no ROS: Kilted (`pip install .[ros]`) or Jazzy (`.[jazzy]`; its bare rclpy wheel lacks
 # librmw_fastrtps_cpp.so without the [fastrtps] extra). They are extras so that neither path breaks the other.
 ROS_PACKAGES = ('rclpy[fastrtps]', 'std-msgs', 'sensor-msgs', 'geometry-msgs', 'nav-msgs', 'std-srvs',
-                'rosgraph-msgs', 'trajectory-msgs')
+                'rosgraph-msgs', 'trajectory-msgs', 'diagnostic-msgs')
 
 setup(
     name=PACKAGE,

@@ -1,4 +1,5 @@
-"""trajectory_msgs/JointTrajectory <-> plain values, and the controller's state as JointState messages.
+"""trajectory_msgs/JointTrajectory <-> plain values, and the controller's state as JointState messages (its
+limit flags as a diagnostic_msgs/DiagnosticArray).
 
 Imported as ``msg_conversions.trajectory`` (not from the package: the sim node needs no trajectory_msgs).
 The trajectory is read as it is, without checks (the controller's core, sim/trajectory.py, validates it
@@ -10,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -56,3 +58,35 @@ def joint_values_msg(names: Sequence[str], time_ns: int, positions: np.ndarray, 
     msg.velocity = np.asarray(velocities, dtype=float).tolist()
     msg.effort = []
     return msg
+
+
+#: ``~/state/limits``' status name and its per-joint values.
+LIMITS_STATUS_NAME = 'excavator_controller: limits'
+LIMIT_VALUES = ('ok', 'saturated', 'stalled')
+
+
+def limits_msg(joint_names: Sequence[str], time_ns: int, saturated: Sequence[bool], stalled: Sequence[bool], *,
+               hardware_id: str = '', msg: DiagnosticArray | None = None) -> DiagnosticArray:
+    """The controller's limit flags (``~/state/limits``) as diagnostic_msgs/DiagnosticArray, stamped: one status
+    whose value per joint (key = joint name) is ``stalled`` (its drive at its limit and not moving),
+    ``saturated`` (its command clipped to its limit) or ``ok``; level WARN when any is not ok, the message
+    naming them. ``msg`` (one made by this function) is filled in place."""
+    if msg is None:
+        msg = DiagnosticArray()
+        msg.status = [DiagnosticStatus(name=LIMITS_STATUS_NAME, hardware_id=hardware_id,
+                                       values=[KeyValue(key=name, value='ok') for name in joint_names])]
+    stamp_from_ns(time_ns, msg=msg.header.stamp)
+    status = msg.status[0]
+    flagged = []
+    for kv, sat, stall in zip(status.values, saturated, stalled, strict=True):
+        kv.value = 'stalled' if stall else 'saturated' if sat else 'ok'
+        if kv.value != 'ok':
+            flagged.append(f'{kv.key} {kv.value}')
+    status.level = DiagnosticStatus.WARN if flagged else DiagnosticStatus.OK
+    status.message = ', '.join(flagged) if flagged else 'within limits'
+    return msg
+
+
+def limits_from_msg(msg: DiagnosticArray) -> dict[str, str]:
+    """``~/state/limits``' values: joint name -> ``ok``, ``saturated`` or ``stalled``."""
+    return {kv.key: kv.value for kv in msg.status[0].values}

@@ -123,8 +123,14 @@ def test_the_digging_cycle_through_the_valves_in_hydraulic_actuation(loop_factor
     so the bucket lags (measured 0.63 rad at the default gain; the boom and the arm within 5e-3 rad) and
     catches up after the end; the same cycle slowed to 6 s, within the valves' flow, tracks within 0.1 rad
     (measured offline, sim/joint_controller.py)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from msg_conversions.trajectory import limits_from_msg
     loop = loop_factory({'soil_resistance': 'paper', 'actuation': 'hydraulic'})
     assert loop.ctl.core.actuation == 'hydraulic'     # read from the sim node's parameter
+    limits: list[Any] = []                            # ~/state/limits as a planner receives it
+    sub = loop.h.probe.create_subscription(DiagnosticArray, '/excavator_controller/state/limits', limits.append, 10)
+    loop.until(lambda: sub.get_publisher_count() > 0, 'the controller to publish ~/state/limits')
     loop.periods(1)
     loop.trajectory(trajectory_from_reference(REFERENCE))
     loop.periods(int(3.0 * 250))
@@ -133,6 +139,13 @@ def test_the_digging_cycle_through_the_valves_in_hydraulic_actuation(loop_factor
     assert err[1] < 5e-3 and err[2] < 5e-3, err
     assert err[3] < 0.7, err
     assert loop.ctl.core.saturated_count > 0          # the valve's flow is the limit, not the law
+    loop.h.wait_for(lambda: len(limits) >= 700, what='~/state/limits at the control rate')
+    flags = [limits_from_msg(m) for m in limits]
+    assert sum(f['bucket'] == 'saturated' for f in flags) > 100, 'the bucket valve saturated: said per joint'
+    assert all(f['slew'] == 'ok' for f in flags)
+    warn = next(m for m in limits if limits_from_msg(m)['bucket'] == 'saturated').status[0]
+    assert warn.level == warn.WARN and 'bucket saturated' in warn.message
+    assert loop.ctl.chamber_pressures_pa is not None  # the sim's pressures arrive: the stall flags' input
     loop.periods(int(1.0 * 250))
     print('hydraulic, error 1 s after the end (rad):', np.abs(loop.errors[-1]))
     assert np.all(np.abs(loop.errors[-1]) < 0.03), loop.errors[-1]

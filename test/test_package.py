@@ -21,8 +21,8 @@ PACKAGE = 'excavator_dynamics'
 ROSDEP_KEYS = {'python3-numpy', 'python3-scipy', 'python3-yaml', 'python3-numba', 'python3-rosbags-pip',
                'mcap-ros2-support', 'python3-pytest'}
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'geometry_msgs',
-                'nav_msgs', 'std_srvs', 'rosgraph_msgs', 'tf2_msgs', 'trajectory_msgs', 'launch', 'launch_ros',
-                'rviz2'}   # rviz2: the launch file's rviz:=true
+                'nav_msgs', 'std_srvs', 'rosgraph_msgs', 'tf2_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'launch',
+                'launch_ros', 'rviz2'}   # rviz2: the launch file's rviz:=true
 
 
 def test_catkin_pkg_reads_the_manifest_without_warnings():

@@ -270,3 +270,42 @@ def test_the_control_bench_times_both_laws_over_the_cycle():
         assert 0.0 < r[f'{who}_law_us'] < r[f'{who}_us'], who        # the messages cost something on top
     text = format_control_bench(r)
     assert len(text.splitlines()) == 4 and 'no ROS message classes' not in text
+
+
+def test_the_limit_flags_name_each_saturated_and_stalled_joint():
+    """Issue 22's flags: a force command clipped per joint; a joint stalls when its drive is at its limit (the
+    clipped force, or through the valves a chamber at the lower of the main and its port relief) and it does
+    not move."""
+    from excavator_dynamics.dynamics.model import load_model
+    from excavator_dynamics.hydraulics import parse_hydraulics
+    from excavator_dynamics.sim.joint_controller import (
+        RELIEF_FRACTION,
+        STALL_SPEED_RAD_S,
+        JointControlLaw,
+        TrajectoryController,
+        at_relief,
+    )
+    from excavator_dynamics.sim.trajectory import Reference
+    model = load_model()
+    q0 = model.state_from_joints()
+    _, holding = model.static_actuator_forces(q0)
+    # the boom's limit below what holds it: only the boom is clipped
+    law = JointControlLaw(model, cylinder_force_limits_n=[0.5 * abs(holding[0]), 1e9, 1e9], slew_torque_limit_nm=1e9)
+    cmd = law.command(q0, np.zeros(4), Reference(q0, np.zeros(4), np.zeros(4)))
+    assert cmd.saturated_joints.tolist() == [False, True, False, False] and cmd.saturated
+    core = TrajectoryController(model, cylinder_force_limits_n=[0.5 * abs(holding[0]), 1e9, 1e9],
+                                slew_torque_limit_nm=1e9)
+    slow, moving = np.zeros(4), np.array([0.0, -2 * STALL_SPEED_RAD_S, 0.0, 0.0])
+    assert core.stalled(slow, cmd).tolist() == [False, True, False, False]
+    assert not core.stalled(moving, cmd).any()                 # sagging under its load: saturated, not stalled
+    # through the valves: the chambers' pressures against the relief
+    hyd = parse_hydraulics(model.params)
+    relief = np.minimum(hyd.main_relief_pa, hyd.port_relief_pa)
+    pressures = np.zeros((4, 2))
+    pressures[3, 0] = RELIEF_FRACTION * relief[3]              # the bucket's cap side at relief
+    pressures[2, 1] = 0.9 * relief[2]                          # the arm's rod side high, below it
+    assert at_relief(pressures, hyd).tolist() == [False, False, False, True]
+    hydraulic = TrajectoryController(model, actuation='hydraulic')
+    valve_cmd, _ = hydraulic.update(0.0, q0, np.zeros(4))
+    assert hydraulic.stalled(slow, valve_cmd, pressures).tolist() == [False, False, False, True]
+    assert not hydraulic.stalled(slow, valve_cmd, None).any()  # no pressures yet: no stall claimed

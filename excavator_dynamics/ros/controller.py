@@ -15,6 +15,8 @@ reference, the feedback and the error on ``~/state/*``.
     pub  /<sim>/cylinder_forces, /<sim>/slew_torque     (actuation force)
     pub  /<sim>/valve_commands                          (actuation hydraulic)
     pub  ~/state/reference, ~/state/feedback, ~/state/error   sensor_msgs/JointState, the joint state's stamp
+    pub  ~/state/limits                       diagnostic_msgs/DiagnosticArray: per joint ok, saturated, stalled
+    sub  /<sim>/cylinder_pressures            sensor_msgs/JointState (actuation hydraulic): the stall flags' relief
     pub  ~/status                             std_msgs/String (transient local): mode, last result, reason
 
 Invalid trajectories and commands are refused with a one-line warning (throttled to one a second), counted
@@ -40,10 +42,12 @@ node says in one line at start-up that there is no action.
 """
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -56,14 +60,14 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 import msg_conversions as mc
-from excavator_dynamics.conventions import ACTUATIONS, JOINT_NAMES
+from excavator_dynamics.conventions import ACTUATIONS, CHAMBER_NAMES, JOINT_NAMES
 from excavator_dynamics.recording import topics as tp
 from excavator_dynamics.ros.publication import topic_qos, topic_type
 from excavator_dynamics.sim import trajectory_action as ta
 from excavator_dynamics.sim.joint_controller import SPOOL_GAIN_PER_M, TrajectoryController
 from excavator_dynamics.sim.joystick import MAX_SPEEDS_RAD_S, JoystickConfig, JoystickError, JoystickMapper
 from excavator_dynamics.sim.trajectory import JointTrajectory, Tolerances, TrajectoryError, TrajectoryPoint
-from msg_conversions.trajectory import joint_trajectory_to_values, joint_values_msg
+from msg_conversions.trajectory import joint_trajectory_to_values, joint_values_msg, limits_msg
 
 try:                                # no wheel on the pip path: tools/build_control_msgs.sh builds it
     from control_msgs.action import FollowJointTrajectory
@@ -171,10 +175,17 @@ class ExcavatorController(Node):
         self.reference_pub = self.create_publisher(JointState, '~/state/reference', 10)
         self.feedback_pub = self.create_publisher(JointState, '~/state/feedback', 10)
         self.error_pub = self.create_publisher(JointState, '~/state/error', 10)
+        self.limits_pub = self.create_publisher(DiagnosticArray, '~/state/limits', 10)
+        self._limits_msg: DiagnosticArray | None = None
+        self.last_saturated = np.zeros(4, dtype=bool)   # the latest limit flags per joint (~/state/limits)
+        self.last_stalled = np.zeros(4, dtype=bool)
+        self.chamber_pressures_pa: np.ndarray | None = None   # the sim's ~/cylinder_pressures (4, 2), hydraulic
+        self.sample_cost_s: list[float] = []        # wall s each joint state took to answer (excavator demo)
         self.status_pub = self.create_publisher(
             String, '~/status', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._msgs = [JointState() for _ in range(3)]
+        self._command_msg = Float64MultiArray()     # the forces' or the spools' message, filled in place
         self.command_pubs: dict[str, Any] = {}
         self._goal: _Goal | None = None             # the action goal being executed
         self.action_server: Any = None
@@ -244,6 +255,11 @@ class ExcavatorController(Node):
         keys = ('valve_commands',) if actuation == 'hydraulic' else ('cylinder_forces', 'slew_torque')
         for key in keys:
             self.command_pubs[key] = self.create_publisher(topic_type(key), self._sim_topic(key), topic_qos(key))
+        if actuation == 'hydraulic':                # the chambers at relief say a joint stalls
+            pressures_qos = topic_qos('cylinder_pressures')
+            pressures_qos.depth = 1
+            self.create_subscription(JointState, self._sim_topic('cylinder_pressures'), self.on_pressures,
+                                     pressures_qos)
         limits = '' if actuation == 'hydraulic' else (
             f' (limits {list(cylinder_force_limits_n)} N, {slew_torque_limit_nm:g} N m)')
         self.get_logger().info(f'commanding {self.sim_node_name} through {actuation} actuation{limits}')
@@ -357,9 +373,19 @@ class ExcavatorController(Node):
     def on_tip_wrench(self, msg: WrenchStamped) -> None:
         self.tip_force_bucket_n = mc.wrench_to_arrays(msg)[0]
 
+    def on_pressures(self, msg: JointState) -> None:
+        """The sim's chamber pressures (Pa), a and b of each function, for the stall flags."""
+        try:
+            p, _, _ = mc.joint_state_to_arrays(msg, CHAMBER_NAMES)
+        except KeyError as exc:
+            self._refuse('cylinder pressures', f'no chamber {exc}')
+            return
+        self.chamber_pressures_pa = p.reshape(4, 2)
+
     def on_joint_state(self, msg: JointState) -> None:
         if self.core is None:
             return
+        start = time.perf_counter()
         try:
             q, qd, _ = mc.joint_state_to_arrays(msg, JOINT_NAMES)
         except KeyError as exc:
@@ -380,10 +406,11 @@ class ExcavatorController(Node):
         self.last_error_rad = ref.positions_rad - q
         if self.core.actuation == 'hydraulic':
             self.last_spools = np.asarray(spools, dtype=float).copy()
-            self.command_pubs['valve_commands'].publish(mc.valve_commands_msg(spools))
+            self.command_pubs['valve_commands'].publish(mc.valve_commands_msg(spools, msg=self._command_msg))
         else:
             assert cmd is not None
-            self.command_pubs['cylinder_forces'].publish(mc.cylinder_forces_msg(cmd.cylinder_forces_n))
+            self.command_pubs['cylinder_forces'].publish(mc.cylinder_forces_msg(cmd.cylinder_forces_n,
+                                                                                msg=self._command_msg))
             self.command_pubs['slew_torque'].publish(mc.slew_torque_msg(cmd.slew_torque_nm))
         self.command_count += 1
         if cmd is not None and cmd.saturated:
@@ -395,6 +422,13 @@ class ExcavatorController(Node):
         self.feedback_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, q, qd, msg=feedback))
         self.error_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad - q,
                                                 ref.velocities_rad_s - qd, msg=error))
+        saturated = np.zeros(4, dtype=bool) if cmd is None else cmd.saturated_joints
+        stalled = (self.core.stalled(qd, cmd, self.chamber_pressures_pa) if cmd is not None else
+                   np.zeros(4, dtype=bool))
+        self.last_saturated, self.last_stalled = saturated, stalled
+        self._limits_msg = limits_msg(JOINT_NAMES, self._t_ns, saturated, stalled, hardware_id=self.sim_node_name,
+                                      msg=self._limits_msg)
+        self.limits_pub.publish(self._limits_msg)
         self._q = q
         if self._goal is not None:
             self._goal_update(msg, ref, q, qd)
@@ -407,6 +441,7 @@ class ExcavatorController(Node):
                 self.get_logger().warning(line)
             else:
                 self.get_logger().info(line)
+        self.sample_cost_s.append(time.perf_counter() - start)
 
     # ------------------------------------------------------------------ ~/follow_joint_trajectory
     def _on_goal(self, goal_request: Any) -> Any:

@@ -248,5 +248,8 @@ def run_trajectory_demo(*, real_time_factor: float = 1.0, foundation: str = 'rig
     if print_summary:
         print(f'excavator_controller: {result}')
         lines = summary.format().splitlines()      # the joints' errors (the forces are the controller's own)
-        print('\n'.join(lines[:6] + lines[-1:]) if summary.within_bound else summary.verdict())
+        cost_us = np.array(ctl.sample_cost_s) * 1e6
+        cost = (f'  excavator_controller: {np.median(cost_us):.0f} µs per sample (median, the whole callback; '
+                f'slowest {cost_us.max() / 1e3:.2f} ms)')
+        print('\n'.join(lines[:6] + [cost] + lines[-1:]) if summary.within_bound else summary.verdict())
     return summary

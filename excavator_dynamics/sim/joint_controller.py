@@ -41,26 +41,53 @@ from typing import Any
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray
+from ..conventions import ACTUATIONS, R_REP_PAPER, AnyArray, FloatArray
 from .control import feedforward_pd_state, pd_gains, spools_for_reference
 from .reference import JointReference
 from .trajectory import Reference, Tolerances, TrajectoryFollower
 
 #: Spool travel per m of cylinder error (per rad on the slew) of the hydraulic law (module docstring).
 SPOOL_GAIN_PER_M = 20.0
+#: A joint whose drive is at its limit is stalled while it moves slower than this (rad/s): the machine
+#: pushes as hard as it can and does not move (the soil holds the bucket, or the load is too much).
+STALL_SPEED_RAD_S = 0.005
+#: Through the valves the drive's limit is the relief: a chamber of the function within this fraction of the
+#: lower of the main and the port relief (test_stall: a stalled bucket's cap side is >= 0.98 x its relief).
+RELIEF_FRACTION = 0.97
 
 
 @dataclass(frozen=True)
 class ActuatorCommand:
     """What the law commands: under ``force`` the slew torque (N m) and the cylinder forces (N; boom, arm,
     bucket; positive extends), under ``hydraulic`` the spools (4,: slew, boom, arm, bucket, in [-1, 1]);
-    ``saturated``: clipped to the limits (forces) or a valve asked for more than its full opening."""
+    ``saturated_joints`` (4,) bool: that joint's command clipped to its limit (forces) or its valve asked
+    for more than its full opening; ``saturated``: any of them."""
 
     actuation: str
     slew_torque_nm: float
     cylinder_forces_n: FloatArray
     spools: FloatArray
-    saturated: bool
+    saturated_joints: AnyArray              # (4,) bool
+
+    @property
+    def saturated(self) -> bool:
+        return bool(np.any(self.saturated_joints))
+
+
+def stalled_joints(qd: FloatArray, at_limit: AnyArray) -> AnyArray:
+    """(4,) bool: each joint whose drive is at its limit (``at_limit``) and that moves slower than
+    :data:`STALL_SPEED_RAD_S` (qd (4,), rad/s)."""
+    stalled: AnyArray = np.logical_and(np.asarray(at_limit, dtype=bool),
+                                       np.abs(np.asarray(qd, dtype=float)) < STALL_SPEED_RAD_S)
+    return stalled
+
+
+def at_relief(chamber_pressures_pa: FloatArray, hydraulics: Any) -> AnyArray:
+    """(4,) bool: a chamber of the function (``~/cylinder_pressures``' a and b of the slew motor, boom, arm and
+    bucket cylinders: (4, 2) Pa) within :data:`RELIEF_FRACTION` of the lower of the main and its port relief."""
+    relief = np.minimum(hydraulics.main_relief_pa, np.asarray(hydraulics.port_relief_pa, dtype=float))
+    return np.asarray(np.max(np.asarray(chamber_pressures_pa, dtype=float).reshape(4, 2), axis=1)
+                      >= RELIEF_FRACTION * relief)
 
 
 def tip_force_world_n(model: Any, q: FloatArray, tip_force_bucket_n: FloatArray) -> FloatArray:
@@ -128,18 +155,17 @@ class JointControlLaw:
         if self.actuation == 'hydraulic':
             spools = spools_for_reference(self.model, self.hydraulics, qf, reference.positions_rad,
                                           reference.velocities_rad_s, gain_per_m=self.spool_gain_per_m)
-            saturated = bool(np.any(np.abs(spools) >= 1.0))
-            return ActuatorCommand('hydraulic', 0.0, np.zeros(3), spools, saturated)
+            return ActuatorCommand('hydraulic', 0.0, np.zeros(3), spools, np.abs(spools) >= 1.0)
         slew, cyl = feedforward_pd_state(self.model, qf, qdf, reference.positions_rad, reference.velocities_rad_s,
                                          reference.accelerations_rad_s2, gains=self.gains, tip_force_n=tip_force_n)
-        saturated = False
+        saturated = np.zeros(4, dtype=bool)
         if self.cylinder_force_limits_n is not None:
             limited = np.clip(cyl, -self.cylinder_force_limits_n, self.cylinder_force_limits_n)
-            saturated = bool(np.any(limited != cyl))
+            saturated[1:] = limited != cyl
             cyl = limited
         if self.slew_torque_limit_nm is not None and abs(slew) > self.slew_torque_limit_nm:
             slew = float(np.copysign(self.slew_torque_limit_nm, slew))
-            saturated = True
+            saturated[0] = True
         return ActuatorCommand('force', slew, np.asarray(cyl, dtype=float), np.zeros(4), saturated)
 
 
@@ -189,5 +215,17 @@ class TrajectoryController:
         self.saturated_count += cmd.saturated
         return cmd, ref
 
+    def stalled(self, qd: FloatArray, cmd: ActuatorCommand, chamber_pressures_pa: FloatArray | None = None
+                ) -> AnyArray:
+        """(4,) bool: the joints stalled at ``cmd``: their drive at its limit (force: the command clipped; through
+        the valves: a chamber at relief, from ``chamber_pressures_pa`` (4, 2), none without them) and not moving
+        (qd (4,))."""
+        if self.actuation == 'force':
+            return stalled_joints(qd, cmd.saturated_joints)
+        if chamber_pressures_pa is None:
+            return np.zeros(4, dtype=bool)
+        return stalled_joints(qd, at_relief(chamber_pressures_pa, self.law.hydraulics))
 
-__all__ = ['SPOOL_GAIN_PER_M', 'ActuatorCommand', 'JointControlLaw', 'TrajectoryController', 'tip_force_world_n']
+
+__all__ = ['RELIEF_FRACTION', 'SPOOL_GAIN_PER_M', 'STALL_SPEED_RAD_S', 'ActuatorCommand', 'JointControlLaw',
+           'TrajectoryController', 'at_relief', 'stalled_joints', 'tip_force_world_n']
