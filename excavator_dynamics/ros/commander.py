@@ -54,6 +54,7 @@ from excavator_dynamics.conventions import CYLINDER_NAMES, JOINT_NAMES, R_REP_PA
 from excavator_dynamics.recording import topics as tp
 from excavator_dynamics.ros.publication import topic_qos, topic_type
 from excavator_dynamics.sim.control import digging_cycle_reference, feedforward_pd, pd_gains
+from excavator_dynamics.sim.joint_controller import clip_to_limits
 from excavator_dynamics.sim.paper import DURATION_S as PAPER_DURATION_S
 from excavator_dynamics.sim.reference import JointReference
 
@@ -308,15 +309,9 @@ class DiggingCommander(Node):
 
     def saturate(self, slew_torque_nm: float, cylinder_forces_n: np.ndarray) -> tuple[float, np.ndarray]:
         """Clip a command to the sim node's limits (counted in :attr:`saturated_count`)."""
-        cyl, slew = np.asarray(cylinder_forces_n, dtype=float), float(slew_torque_nm)
-        clipped = False
-        if self.cylinder_force_limits_n is not None:
-            limited = np.clip(cyl, -self.cylinder_force_limits_n, self.cylinder_force_limits_n)
-            clipped = bool(np.any(limited != cyl))
-            cyl = limited
-        if self.slew_torque_limit_nm is not None and abs(slew) > self.slew_torque_limit_nm:
-            slew = float(np.copysign(self.slew_torque_limit_nm, slew))
-            clipped = True
+        slew, cyl, saturated = clip_to_limits(slew_torque_nm, cylinder_forces_n, self.cylinder_force_limits_n,
+                                              self.slew_torque_limit_nm)
+        clipped = bool(saturated.any())
         if clipped:
             self.saturated_count += 1
             self.get_logger().warning(f'command saturated to the sim node\'s limits ({self.saturated_count} '

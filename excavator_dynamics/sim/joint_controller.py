@@ -74,6 +74,24 @@ class ActuatorCommand:
         return bool(np.any(self.saturated_joints))
 
 
+def clip_to_limits(slew_torque_nm: float, cylinder_forces_n: FloatArray, cylinder_force_limits_n: Any,
+                   slew_torque_limit_nm: float | None) -> tuple[float, FloatArray, AnyArray]:
+    """The command clipped to the sim node's limits (None: none): (slew torque N m, cylinder forces (3,) N,
+    saturated (4,) bool, per joint: slew, boom, arm, bucket). The commander's and the controller's."""
+    cyl = np.asarray(cylinder_forces_n, dtype=float)
+    slew = float(slew_torque_nm)
+    saturated = np.zeros(4, dtype=bool)
+    if cylinder_force_limits_n is not None:
+        limits = np.asarray(cylinder_force_limits_n, dtype=float)
+        limited = np.clip(cyl, -limits, limits)
+        saturated[1:] = limited != cyl
+        cyl = limited
+    if slew_torque_limit_nm is not None and abs(slew) > slew_torque_limit_nm:
+        slew = float(np.copysign(slew_torque_limit_nm, slew))
+        saturated[0] = True
+    return slew, cyl, saturated
+
+
 def stalled_joints(qd: FloatArray, at_limit: AnyArray) -> AnyArray:
     """(4,) bool: each joint whose drive is at its limit (``at_limit``) and that moves slower than
     :data:`STALL_SPEED_RAD_S` (qd (4,), rad/s)."""
@@ -158,15 +176,8 @@ class JointControlLaw:
             return ActuatorCommand('hydraulic', 0.0, np.zeros(3), spools, np.abs(spools) >= 1.0)
         slew, cyl = feedforward_pd_state(self.model, qf, qdf, reference.positions_rad, reference.velocities_rad_s,
                                          reference.accelerations_rad_s2, gains=self.gains, tip_force_n=tip_force_n)
-        saturated = np.zeros(4, dtype=bool)
-        if self.cylinder_force_limits_n is not None:
-            limited = np.clip(cyl, -self.cylinder_force_limits_n, self.cylinder_force_limits_n)
-            saturated[1:] = limited != cyl
-            cyl = limited
-        if self.slew_torque_limit_nm is not None and abs(slew) > self.slew_torque_limit_nm:
-            slew = float(np.copysign(self.slew_torque_limit_nm, slew))
-            saturated[0] = True
-        return ActuatorCommand('force', slew, np.asarray(cyl, dtype=float), np.zeros(4), saturated)
+        slew, cyl, saturated = clip_to_limits(slew, cyl, self.cylinder_force_limits_n, self.slew_torque_limit_nm)
+        return ActuatorCommand('force', slew, cyl, np.zeros(4), saturated)
 
 
 class TrajectoryController:
@@ -228,4 +239,4 @@ class TrajectoryController:
 
 
 __all__ = ['RELIEF_FRACTION', 'SPOOL_GAIN_PER_M', 'STALL_SPEED_RAD_S', 'ActuatorCommand', 'JointControlLaw',
-           'TrajectoryController', 'at_relief', 'stalled_joints', 'tip_force_world_n']
+           'TrajectoryController', 'at_relief', 'clip_to_limits', 'stalled_joints', 'tip_force_world_n']
