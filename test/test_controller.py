@@ -281,6 +281,7 @@ def test_the_joystick_raises_the_boom_and_releasing_enable_stops_it(loop_factory
         loop.send('joy', _joy(-1.0))
         loop.periods(int(0.2 * 250))
         assert loop.ctl.joystick_engaged
+    assert loop.ctl.status_line.startswith('joystick (iso pattern) drives'), loop.ctl.status_line   # ~/status
     if actuation == 'hydraulic':
         np.testing.assert_array_equal(loop.ctl.last_spools, [0.0, 1.0, 0.0, 0.0])   # the lever's, not the law's
     raised = loop.q[1] - q0[1]
@@ -292,7 +293,7 @@ def test_the_joystick_raises_the_boom_and_releasing_enable_stops_it(loop_factory
     released = loop.q[1]
     loop.send('joy', _joy(-1.0, enable=False))                       # released: neutral, then holding
     loop.periods(1)
-    assert not loop.ctl.joystick_engaged
+    assert not loop.ctl.joystick_engaged and not loop.ctl.status_line.startswith('joystick')
     if actuation == 'hydraulic':                                     # neutral until the machine stops
         assert loop.ctl.joystick_neutral
         for _ in range(250):

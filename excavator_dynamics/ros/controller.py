@@ -154,7 +154,8 @@ class ExcavatorController(Node):
         self._t_ns: int | None = None
         self._q: np.ndarray | None = None          # the latest measured joints
         self._deferred: JointTrajectoryMsg | None = None
-        self._status_changes = -1
+        self._status_changes: tuple[int, bool] = (-1, False)
+        self.status_line = ''                       # what ~/status said last
         self.tip_force_bucket_n = np.zeros(3)
         freshest = topic_qos('joint_states')
         freshest.depth = 1                          # act on the freshest state, never on a queue
@@ -433,10 +434,13 @@ class ExcavatorController(Node):
         if self._goal is not None:
             self._goal_update(msg, ref, q, qd)
         status = self.core.follower.status
-        if status.changes != self._status_changes:
-            self._status_changes = status.changes
-            self.status_pub.publish(mc.string_msg(status.line()))
-            line = f'at {t_s:.3f} s: {status.line()}'
+        text = (f'joystick ({self.settings["joy_pattern"]} pattern) drives; ' if self.joystick_engaged else '') \
+            + status.line()
+        if (status.changes, self.joystick_engaged) != self._status_changes:
+            self._status_changes = (status.changes, self.joystick_engaged)
+            self.status_line = text
+            self.status_pub.publish(mc.string_msg(text))
+            line = f'at {t_s:.3f} s: {text}'
             if status.result == 'aborted':       # two call sites: rclpy refuses two severities at one
                 self.get_logger().warning(line)
             else:
