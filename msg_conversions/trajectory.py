@@ -28,6 +28,12 @@ def joint_trajectory_to_values(msg: JointTrajectory) -> tuple[tuple[str, ...], i
     return tuple(msg.joint_names), ns_from_stamp(msg.header.stamp), points
 
 
+def duration_from_s(t_s: float) -> Duration:
+    """A builtin_interfaces/Duration of ``t_s`` seconds (>= 0)."""
+    sec = int(np.floor(t_s))
+    return Duration(sec=sec, nanosec=min(999_999_999, round((t_s - sec) * 1e9)))
+
+
 def joint_trajectory_msg(joint_names: Sequence[str], points: Sequence[PointValues], *,
                          start_ns: int = 0) -> JointTrajectory:
     """Build a JointTrajectory: ``points`` as (time_from_start s, positions, velocities, accelerations),
@@ -37,8 +43,7 @@ def joint_trajectory_msg(joint_names: Sequence[str], points: Sequence[PointValue
     msg.joint_names = list(joint_names)
     for t_s, pos, vel, acc in points:
         pt = JointTrajectoryPoint()
-        sec = int(np.floor(t_s))
-        pt.time_from_start = Duration(sec=sec, nanosec=min(999_999_999, round((t_s - sec) * 1e9)))
+        pt.time_from_start = duration_from_s(t_s)
         pt.positions = [float(v) for v in pos]
         pt.velocities = [float(v) for v in vel]
         pt.accelerations = [float(v) for v in acc]

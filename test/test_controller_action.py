@@ -114,6 +114,10 @@ def test_a_goal_succeeds_within_its_tolerance_with_feedback_at_the_control_rate(
     np.testing.assert_allclose(np.array(fb.error.positions), np.array(fb.desired.positions) -
                                np.array(fb.actual.positions), atol=1e-12)
     assert max(abs(fb.desired.positions[1] - START[1]) for fb in c.feedback) > 0.05   # the reference moved
+    # the time on the trajectory, as joint_trajectory_controller's feedback: it grows at the control rate
+    elapsed = [f.desired.time_from_start.sec + f.desired.time_from_start.nanosec * 1e-9 for f in c.feedback]
+    assert all(b > a for a, b in zip(elapsed, elapsed[1:])) and 0.8 < elapsed[-1] < 2.5, elapsed[-1]
+    assert fb.actual.time_from_start == fb.error.time_from_start == fb.desired.time_from_start
 
 
 def test_refused_goals_end_with_their_error_codes_and_reasons_and_preempt_nothing(client_factory):

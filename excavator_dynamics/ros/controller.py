@@ -67,7 +67,7 @@ from excavator_dynamics.sim import trajectory_action as ta
 from excavator_dynamics.sim.joint_controller import SPOOL_GAIN_PER_M, TrajectoryController
 from excavator_dynamics.sim.joystick import MAX_SPEEDS_RAD_S, JoystickConfig, JoystickError, JoystickMapper
 from excavator_dynamics.sim.trajectory import JointTrajectory, Tolerances, TrajectoryError, TrajectoryPoint
-from msg_conversions.trajectory import joint_trajectory_to_values, joint_values_msg, limits_msg
+from msg_conversions.trajectory import duration_from_s, joint_trajectory_to_values, joint_values_msg, limits_msg
 
 try:                                # no wheel on the pip path: tools/build_control_msgs.sh builds it
     from control_msgs.action import FollowJointTrajectory
@@ -555,6 +555,10 @@ class ExcavatorController(Node):
         fb.actual.velocities = qd.tolist()
         fb.error.positions = (ref.positions_rad - q).tolist()
         fb.error.velocities = (ref.velocities_rad_s - qd).tolist()
+        since = self.core.follower.following_since_s
+        if since is not None:                       # as joint_trajectory_controller: the time on the trajectory
+            elapsed = duration_from_s(max(0.0, mc.ns_from_stamp(msg.header.stamp) * 1e-9 - since))
+            fb.desired.time_from_start = fb.actual.time_from_start = fb.error.time_from_start = elapsed
         goal.handle.publish_feedback(fb)
         goal.feedback_count += 1
 

@@ -380,6 +380,12 @@ class TrajectoryFollower:
         return v
 
     # ------------------------------------------------------------------ output
+    @property
+    def following_since_s(self) -> float | None:
+        """The start (s of sim time) of the trajectory being followed, its joining segment's included; None
+        when none is."""
+        return None if self._active is None else self._active.start_s
+
     def sample(self, t_s: float, q: FloatArray, qd: FloatArray) -> Reference:
         """The reference at time ``t_s`` given the measured joint positions and velocities (4,) (to start
         trajectories from, to hold, and for the tolerances)."""
