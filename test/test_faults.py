@@ -19,6 +19,7 @@ from helpers import small_disk_file
 from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool
 
+import msg_conversions as mc
 from excavator_dynamics import bag
 from excavator_dynamics.recording.hooks import RecorderHooks
 from excavator_dynamics.testing import SimHarness, next_domain_id
@@ -430,6 +431,40 @@ def test_a_recording_started_after_a_reset_replays_exactly(tmp_path, monkeypatch
                           env={**os.environ, 'PYTHONPATH': str(REPO)}, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert bag.replay(path).state_deviation <= 1e-12
+
+
+@pytest.mark.parametrize('sim', [{}, {'soil_resistance': 'fee', 'actuation': 'hydraulic', 'sensors': True}],
+                         ids=['force', 'hydraulic, soil, sensors'])
+def test_resets_during_a_recording_are_replayed(tmp_path, monkeypatch, sim):
+    """Episodes in one file: ~/reset while recording (to the same pose, then to a new one) is recorded on
+    ~/recorder/resets and replayed: the states after each reset are exact again (before: a limit, the
+    replay deviated from the first reset on)."""
+    monkeypatch.chdir(tmp_path)
+    hydraulic = sim.get('actuation') == 'hydraulic'
+    with SimHarness({'publish_rate_hz': 250.0, **sim}) as h:
+        h.step(200)
+        assert h.call('record', SetBool.Request(data=True)).success
+        for episode, pose in enumerate((None, None, [0.3, -0.1744, 0.436, 0.0])):
+            if hydraulic:
+                h.publish('valve_commands', mc.valve_commands_msg([0.4, 0.6, -0.5, 0.7]))
+            else:
+                h.command(cylinder_forces_n=[2.0e5 + 1e4 * episode, -1.5e4, 3e3], slew_torque_nm=500.0)
+            h.step(300 + 37 * episode)
+            if pose is not None:
+                h.set_parameters(initial_joint_positions=pose)
+            assert h.reset().success
+        h.step(120)
+        assert h.call('record', SetBool.Request(data=False)).success
+    [path] = tmp_path.glob('excavator_*.mcap')
+    recording = bag.load(path)
+    assert [r['step'] for r in recording.resets] == sorted(r['step'] for r in recording.resets)
+    assert len(recording.resets) == 3 and recording.resets[-1]['initial_q'][0] == pytest.approx(0.3)
+    assert np.all(np.diff(recording.step) > 0)                 # one axis across the resets
+    result = bag.replay(path)
+    assert result.state_deviation <= 1e-12, result
+    if hydraulic:
+        assert result.sensor_max_deviation <= 1e-12, result
+    assert np.abs(recording.q[:, 0]).max() > 0.25              # the last episode started at the new slew
 
 
 @pytest.mark.parametrize('end', ['pause', 'reset'])

@@ -18,6 +18,7 @@ from excavator_dynamics.recording.recorder import (
     APPLIED_COMMANDS_TOPIC,
     APPLIED_VALVE_COMMANDS_TOPIC,
     COMMAND_EVENTS_TOPIC,
+    RESETS_TOPIC,
     SENSOR_EVENTS_TOPIC,
     typestore,
 )
@@ -144,6 +145,9 @@ class Recording:
     # the sensors' run-time changes (``~/recorder/sensor_events``), in file order: dicts with ``step`` (the
     # sensors' step count when set: samples after it have the change) and e.g. ``gnss_fix_status``
     sensor_events: list[dict[str, Any]] = field(default_factory=list)
+    # the node's ``~/reset`` calls while it recorded (``~/recorder/resets``), in file order: dicts with ``step``
+    # (the reset state's on the recording's step axis) and ``initial_q`` (what it reset to)
+    resets: list[dict[str, Any]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.time_s)
@@ -170,7 +174,8 @@ def load(path: str | os.PathLike[str]) -> Recording:
     keys = {name(t.name): t.key for t in topics_mod.TOPICS if t.key not in ('tf', 'robot_description', 'clock')}
     events_topic, applied_topic = name(COMMAND_EVENTS_TOPIC), name(APPLIED_COMMANDS_TOPIC)
     valves_topic, sensor_events_topic = name(APPLIED_VALVE_COMMANDS_TOPIC), name(SENSOR_EVENTS_TOPIC)
-    wanted = set(keys) | {events_topic, applied_topic, valves_topic, sensor_events_topic}
+    resets_topic = name(RESETS_TOPIC)
+    wanted = set(keys) | {events_topic, applied_topic, valves_topic, sensor_events_topic, resets_topic}
     raw = read(path, topics=wanted)
     ts = typestore()
 
@@ -195,6 +200,10 @@ def load(path: str | os.PathLike[str]) -> Recording:
     if sensor_events_topic in raw.topics:
         t = raw.topics[sensor_events_topic]
         sensor_events = [json.loads(deser(data, t.msgtype).data) for data in t.data]
+    resets: list[dict[str, Any]] = []
+    if resets_topic in raw.topics:
+        t = raw.topics[resets_topic]
+        resets = [json.loads(deser(data, t.msgtype).data) for data in t.data]
 
     times: dict[str, np.ndarray] = {}
     times_ns: dict[str, np.ndarray] = {}
@@ -304,7 +313,7 @@ def load(path: str | os.PathLike[str]) -> Recording:
         pump_pressure_pa=stack(pump_p, ['data'])[:, 0].copy(), pump_flow_m3_s=stack(pump_q, ['data'])[:, 0].copy(),
         applied_valve_step=val[:, 0].astype(np.int64), applied_spools=val[:, 1:5].copy(),
         times_s=times, terrain_time_s=np.array(terrain_t, dtype=np.int64) / NS_PER_S, terrain_points_m=terrain_pts,
-        finished=raw.finished, sensors=sensors, sensor_events=sensor_events,
+        finished=raw.finished, sensors=sensors, sensor_events=sensor_events, resets=resets,
     )
 
 

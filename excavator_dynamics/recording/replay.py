@@ -14,7 +14,7 @@ from excavator_dynamics.recording.fields import HYDRAULIC_SIGNALS, HYDRAULIC_STA
 from excavator_dynamics.recording.load import load
 from excavator_dynamics.recording.reader import BagError, read_streaming
 from excavator_dynamics.recording.recorder import RUN_INFO_NAME, typestore
-from excavator_dynamics.recording.runs import make_simulator, recorded_model
+from excavator_dynamics.recording.runs import make_simulator, recorded_model, reset_simulator
 from excavator_dynamics.recording.sensor_replay import SensorReplay, has_sensors
 
 __all__ = ['ReplayResult', 'recover', 'replay']
@@ -96,6 +96,13 @@ def replay(path: str | os.PathLike[str], *, verbose: bool = False) -> ReplayResu
     ci = 0
     ncmd = len(cmd_steps)
     start = sim.step_count
+    # the recording's step axis is the Simulator's count plus the steps before its last reset: a node's
+    # ~/reset (~/recorder/resets) restarts the count at the reset state's step
+    resets = sorted((int(e['step']), e['initial_q']) for e in rec.resets if int(e['step']) > start)
+    ri, offset = 0, 0
+
+    def now() -> int:
+        return sim.step_count + offset
     rows = [i for i in range(len(rec)) if rec.step[i] >= start]
     sensors = None
     if has_sensors(run):
@@ -103,22 +110,28 @@ def replay(path: str | os.PathLike[str], *, verbose: bool = False) -> ReplayResu
                                events=rec.sensor_events, where=str(path))
     next_sample = sensors.next_due(start) if sensors is not None else math.inf
     if verbose:
-        print(f'replaying {len(rows)} publications, {ncmd} commands', file=sys.stderr)
+        print(f'replaying {len(rows)} publications, {ncmd} commands, {len(resets)} resets', file=sys.stderr)
     for i in rows:
         target = int(rec.step[i])
         # Commands apply from their step on; a snapshot at step k is taken after the step into k and
         # before commands given at k (the recorder's order: node and simulate both publish, then command).
-        while sim.step_count < target:
-            while ci < ncmd and cmd_steps[ci] <= sim.step_count:
+        while now() < target:
+            while ci < ncmd and cmd_steps[ci] <= now():
                 apply(ci)
                 ci += 1
+            if ri < len(resets) and resets[ri][0] == now() + 1:    # the node reset instead of stepping
+                sim = reset_simulator(run, resets[ri][1])
+                offset, ri = resets[ri][0], ri + 1
+                continue
             nxt = target if ci >= ncmd else min(target, int(cmd_steps[ci]))
             if next_sample < nxt:
                 nxt = next_sample
-            sim.step(max(1, nxt - sim.step_count))
-            if sensors is not None and sim.step_count == next_sample:
-                sensors.after_step(sim)             # after the step into it, before its commands
-                next_sample = sensors.next_due(sim.step_count)
+            if ri < len(resets):
+                nxt = min(nxt, resets[ri][0] - 1)
+            sim.step(max(1, nxt - now()))
+            if sensors is not None and now() == next_sample:
+                sensors.after_step(sim, now())      # after the step into it, before its commands
+                next_sample = sensors.next_due(now())
         if sensors is not None:
             sensors.release(int(rec.time_ns[i]))
         snap = sim.snapshot()
@@ -132,7 +145,7 @@ def replay(path: str | os.PathLike[str], *, verbose: bool = False) -> ReplayResu
             continue
         diff = np.abs(np.array(got[key]).reshape(recorded[sel].shape) - recorded[sel])
         dev[key] = float(np.max(diff)) if diff.size else 0.0
-    result = ReplayResult(dev, len(rows), int(sim.step_count - start))
+    result = ReplayResult(dev, len(rows), int(now() - start))
     if sensors is not None:
         (result.sensor_deviation, result.sensor_samples, result.sensor_missing,
          result.sensor_skipped) = sensors.compare(path, run)

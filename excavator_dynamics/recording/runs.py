@@ -101,6 +101,19 @@ def recorded_model(info: Mapping[str, Any]) -> ExcavatorModel:
         return load_model(path, **options)
 
 
+def reset_simulator(info: Mapping[str, Any], initial_q: Any) -> Simulator:
+    """The Simulator of a recording at rest at ``initial_q`` (the generalized coordinates), as a node's
+    ``~/reset`` leaves it: its soil as configured, holding the pose (what replay continues from after a reset
+    recorded on ``~/recorder/resets``, and where :func:`make_simulator` starts)."""
+    model = recorded_model(info)
+    if info.get('payload_mass_kg'):
+        model = model.with_payload(float(info['payload_mass_kg']), np.asarray(info.get('payload_centre_m', [0, 0, 0])))
+    soil = None if info.get('soil') is None else SoilModel(info['soil'])
+    return Simulator(model, rate_hz=float(info['rate_hz']),
+                     initial_joint_positions=np.asarray(initial_q, dtype=float)[model.joint_index],
+                     soil=soil, actuation=info.get('actuation', 'force'))
+
+
 def make_simulator(info: Mapping[str, Any]) -> Simulator:
     """Rebuild the Simulator a recording was made with, at its initial state (for replay).
 
@@ -108,14 +121,9 @@ def make_simulator(info: Mapping[str, Any]) -> Simulator:
     rate, initial q and qd, payload, soil (its complete, recorded configuration), actuation and the
     circuit's state (pressures, spools; the hydraulic parameters are the recorded model file's).
     """
-    model = recorded_model(info)
-    if info.get('payload_mass_kg'):
-        model = model.with_payload(float(info['payload_mass_kg']), np.asarray(info.get('payload_centre_m', [0, 0, 0])))
     q0 = np.asarray(info['initial_q'], dtype=float)
-    qd0 = np.asarray(info.get('initial_qd', np.zeros(model.dof)), dtype=float)
-    soil = None if info.get('soil') is None else SoilModel(info['soil'])
-    sim = Simulator(model, rate_hz=float(info['rate_hz']), initial_joint_positions=q0[model.joint_index],
-                    soil=soil, actuation=info.get('actuation', 'force'))
+    sim = reset_simulator(info, q0)
+    qd0 = np.asarray(info.get('initial_qd', np.zeros(sim.model.dof)), dtype=float)
     if not (np.array_equal(sim.q, q0) and np.array_equal(sim.qd, qd0)):
         sim.set_state(q0, qd0)                              # a recording started mid-run
     if int(info.get('initial_step', 0)):

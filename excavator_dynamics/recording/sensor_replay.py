@@ -115,14 +115,14 @@ class SensorReplay:
     def time_ns(self, total_step: int) -> int:
         return total_step * self._ns_num // self._ns_den
 
-    def next_due(self, sim_step: int) -> int:
-        """The Simulator's step count at the suite's next sample after ``sim_step``."""
-        return self.suite.next_due(sim_step + self.offset) - self.offset
+    def next_due(self, step: int) -> int:
+        """The step (on the recording's axis) of the suite's next sample after ``step``."""
+        return self.suite.next_due(step + self.offset) - self.offset
 
-    def after_step(self, sim: Any) -> None:
-        """The Simulator has just stepped into its current step: sample there if due (after the run-time
-        changes set before it), as the node's core does before any command of that step."""
-        total = sim.step_count + self.offset
+    def after_step(self, sim: Any, step: int) -> None:
+        """The Simulator has just stepped into ``step`` (the recording's axis): sample there if due (after the
+        run-time changes set before it), as the node's core does before any command of that step."""
+        total = step + self.offset
         if not self.suite.due(total):
             return
         while self._next_event < len(self.events) and int(self.events[self._next_event]['step']) < total:

@@ -86,6 +86,12 @@ SENSOR_EVENTS_TOPIC = '~/recorder/sensor_events'
 count (``initial_sensor_step``'s clock) when it was set, so samples after step N have it (what replay
 applies), logged at that step's sim time."""
 SENSOR_EVENTS_MSGTYPE = 'std_msgs/msg/String'
+RESETS_TOPIC = '~/recorder/resets'
+"""Sidecar topic of a node's recording: a std_msgs/String per ``~/reset`` while it records, JSON ``{"step": N,
+"initial_q": [...]}``: N is the step of the reset state on the recording's step axis (the published states'
+numbering; applied commands after it are numbered on the same axis), ``initial_q`` the generalized
+coordinates it reset to; what replay applies."""
+RESETS_MSGTYPE = 'std_msgs/msg/String'
 
 ROSBAG2_VERSION = 8
 """rosbag2 metadata version declared in the file: QoS enums as integers (Humble and Jazzy both play it)."""

@@ -121,7 +121,8 @@ class ExcavatorSimNode(Node):
         self.physics_error: BaseException | None = None
         """What ended the physics thread, if it failed (the node then shuts its context down)."""
         self._resume_on_reset = False        # a divergence under `pause` paused a running node: reset runs it
-        self.recording = NodeRecording(self._lock, lambda: self.sim_time_ns, self.get_logger().info)
+        self.recording = NodeRecording(self._lock, lambda: self.sim_time_ns, self.get_logger().info,
+                                       lambda: self.core.step_offset)
         self.inbox = CommandInbox(self.get_logger(), lambda: self.sim_time_ns, self.recording,
                                   cylinder_force_limits_n=p['cylinder_force_limits_n'],
                                   slew_torque_limit_nm=p['slew_torque_limit_nm'], actuation=p['actuation'])
@@ -382,6 +383,7 @@ class ExcavatorSimNode(Node):
             if self.core.diverged and self._resume_on_reset:
                 self.pacing.set_paused(False)
             self.core.reset(self._make_sim() if self.settings.initial_q_rad != self._sim_initial_q else None)
+            self.recording.record_reset(self.simulator.q)
             self.pacing.anchor()
             self._publish_state()
             self._publish_terrain()

@@ -17,16 +17,24 @@ __all__ = ['NodeRecording', 'open_mcap_recorder']
 class NodeRecording:
     """The node's current recorder, if any, and the hooks its parts call through it.
 
+    The recording's step axis is the Simulator's step count when it starts, then the node's steps: a
+    ``~/reset`` restarts the Simulator's count, so the applied commands after it are numbered on by the
+    steps the resets added (``step_offset``), and each reset is recorded (:meth:`record_reset`).
+
     Args:
         lock: the node's simulator lock (a recorder is swapped under it, between two batches).
         time_ns: the node's sim time (ns), the stamp of the applied commands.
         log_info: where "recording finished" is said.
+        step_offset: the node's steps before its Simulator's last reset (``SteppedSimulation.step_offset``).
     """
 
-    def __init__(self, lock: threading.RLock, time_ns: Callable[[], int], log_info: Callable[[str], None]) -> None:
+    def __init__(self, lock: threading.RLock, time_ns: Callable[[], int], log_info: Callable[[str], None],
+                 step_offset: Callable[[], int]) -> None:
         self._lock = lock
         self._time_ns = time_ns
         self._log_info = log_info
+        self._step_offset = step_offset
+        self._start_offset = 0                  # step_offset when the recording started
         self.recorder: RecorderHooks | None = None
         """The recorder the node calls now (None: not recording)."""
         self.command_recorder: RecorderHooks | None = None
@@ -40,6 +48,7 @@ class NodeRecording:
                             f'{type(recorder).__name__}')
         with self._lock:
             self.recorder = recorder
+            self._start_offset = self._step_offset()
             self.command_recorder = recorder if recorder is not None and _overrides(recorder, 'record_command') \
                 else None
 
@@ -47,13 +56,31 @@ class NodeRecording:
         """The command policy's hook: the forces handed to the Simulator at ``step`` (physics thread)."""
         recorder = self.recorder
         if recorder is not None:
-            recorder.record_applied_command(step, slew_torque_nm, cylinder_forces_n, time_ns=self._time_ns())
+            recorder.record_applied_command(self._axis(step), slew_torque_nm, cylinder_forces_n,
+                                            time_ns=self._time_ns())
 
     def on_valves_applied(self, step: int, spools: Any) -> None:
         """The command policy's hook: the spool positions handed to the Simulator at ``step``."""
         recorder = self.recorder
         if recorder is not None:
-            recorder.record_applied_valve_command(step, spools, time_ns=self._time_ns())
+            recorder.record_applied_valve_command(self._axis(step), spools, time_ns=self._time_ns())
+
+    def _axis(self, sim_step: int) -> int:
+        """The Simulator's step count as a step of the recording's axis (across the resets since its start)."""
+        return sim_step + self._step_offset() - self._start_offset
+
+    def record_reset(self, initial_q: Any) -> None:
+        """The node's Simulator has just been reset to ``initial_q`` (its step count 0): into the recording, if
+        any, on ``~/recorder/resets`` (the node's lock held)."""
+        recorder = self.recorder
+        if recorder is None:
+            return
+        from rclpy.serialization import serialize_message
+        from std_msgs.msg import String
+
+        from excavator_dynamics.recording.writer import RESETS_MSGTYPE, RESETS_TOPIC
+        data = json.dumps({'step': self._axis(0), 'initial_q': [float(v) for v in initial_q]})
+        recorder.record_raw(RESETS_TOPIC, RESETS_MSGTYPE, self._time_ns(), serialize_message(String(data=data)))
 
     def stop(self) -> str:
         """Finish the recording, if any (its ``close``); return why it failed, or ''."""
