@@ -464,7 +464,7 @@ def test_a_recorder_is_a_recorder_hooks_and_only_its_own_command_hook_costs_the_
 
     from excavator_dynamics.ros.recording_hooks import NodeRecording
 
-    slot = NodeRecording(threading.RLock(), lambda: 0, lambda line: None)
+    slot = NodeRecording(threading.RLock(), lambda: 0, lambda line: None, lambda: 0)
     with pytest.raises(TypeError, match='expected a RecorderHooks'):
         slot.set(object())
     slot.set(RecorderHooks())

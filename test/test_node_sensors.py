@@ -190,6 +190,28 @@ def test_replay_of_a_sensor_recording_started_mid_run(tmp_path):
     assert result.sensor_samples['gnss_antenna1'] == len(rec.sensors['gnss_antenna1']['time_ns']) - 1
 
 
+def test_a_recorder_handed_to_the_node_records_the_run_and_its_start_and_replays_exactly(tmp_path):
+    """A Recorder given to the node (not record_path or ~/record): the node writes the run's description and
+    the state it starts from, the sensors' random state included, so that its sensor streams are re-drawn
+    exactly (before: no initial_sensor_state, no sensors section: the sensors were not replayed)."""
+    from excavator_dynamics.dynamics.model import load_model
+    from excavator_dynamics.recording.recorder import Recorder
+    path = tmp_path / 'handed.mcap'
+    recorder = Recorder(path, model=load_model())
+    with SimHarness({'sensors': True, 'publish_rate_hz': 250.0}, recorder=recorder) as h:
+        h.step(60)
+        h.command(cylinder_forces_n=[2.0e5, -1.5e4, 3e3], slew_torque_nm=500.0)
+        h.step(300)
+    recorder.close()
+    rec = bag.load(path)
+    assert 'initial_sensor_state' in rec.info and set(rec.info['sensor_topics']) >= set(IMUS)
+    result = bag.replay(path)
+    assert result.state_deviation <= 1e-12
+    assert set(result.sensor_deviation) == set(rec.info['sensor_topics'])
+    assert result.sensor_deviation == dict.fromkeys(result.sensor_deviation, 0.0), str(result)
+    assert result.sensor_samples['imu_boom'] >= 30
+
+
 def test_replay_of_the_hydraulic_transducers(tmp_path):
     path = tmp_path / 'hydraulic.mcap'
     with SimHarness({'sensors': True, 'actuation': 'hydraulic', 'record_path': str(path)}) as h:

@@ -8,7 +8,7 @@ thread: they must only queue. No ROS import.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,10 @@ class RecorderHooks:
 
     def record_value(self, topic: str, t_ns: int, value: float) -> None:
         """One number on a topic (e.g. ``real_time_factor``)."""
+
+    def set_run_info(self, info: Mapping[str, str]) -> None:
+        """Run information: the node gives the state a recording starts from (``runs.initial_state_info``:
+        the step, q, qd, the held command, the circuit's and the sensors' state) when it sets the recorder."""
 
     def close(self) -> None:
         """Finish: called when the node stops recording with this recorder."""

@@ -46,7 +46,7 @@ from excavator_dynamics.ros.command_inbox import COMMAND_QUEUE_DEPTH, CommandInb
 from excavator_dynamics.ros.parameter_service import ExplainingParameterService
 from excavator_dynamics.ros.physics_thread import PhysicsThread
 from excavator_dynamics.ros.publication import StatePublication, topic_qos, topic_type
-from excavator_dynamics.ros.recording_hooks import NodeRecording, open_mcap_recorder
+from excavator_dynamics.ros.recording_hooks import NodeRecording, node_run_info, open_mcap_recorder
 from excavator_dynamics.ros.shutdown import signals_deferred
 from excavator_dynamics.ros.tf_publisher import make_tf_publisher
 from excavator_dynamics.sim.command_policy import CommandPolicy
@@ -152,7 +152,7 @@ class ExcavatorSimNode(Node):
                                      settings=self.settings, rate_hz=float(self._rate), sensors=self.sensors)
         self.requested_steps = 0
         """Steps ``~/step`` asked for that the physics thread has not done yet (a pause or a reset ends them)."""
-        self.recording.set(recorder)
+        self.set_recorder(recorder)
 
         self.publication = StatePublication(self, joint_names=tuple(self.model.joint_names),
                                             cylinder_names=tuple(self.model.cylinder_names),
@@ -391,8 +391,18 @@ class ExcavatorSimNode(Node):
 
     # ------------------------------------------------------------------ recording
     def set_recorder(self, recorder: RecorderHooks | None) -> None:
-        """Set (or clear, with None) the recorder: the node calls its hooks (:class:`RecorderHooks`)."""
-        self.recording.set(recorder)
+        """Set (or clear, with None) the recorder: the node calls its hooks (:class:`RecorderHooks`), the first
+        ``set_run_info`` with the run as the node's own recordings describe it and the state it starts from
+        (what a replay re-runs from, the sensors' random state included)."""
+        from excavator_dynamics.recording.runs import initial_state_info
+        with self._lock:
+            if recorder is not None:
+                recorder.set_run_info({
+                    **node_run_info(self.simulator, self.model, sensors=self.sensors,
+                                    publish_rate_hz=self.physics_rate_hz / self.steps_per_publish),
+                    **initial_state_info(self.simulator, time_s=self.sim_time_ns * 1e-9, sensors=self.sensors,
+                                         total_steps=self.total_steps)})
+            self.recording.set(recorder)
 
     def start_recording(self, path: str) -> str:
         """Record to the MCAP file `path` from the next publication; returns the path written (a taken name

@@ -11,7 +11,7 @@ from typing import Any
 
 from excavator_dynamics.recording.hooks import RecorderHooks
 
-__all__ = ['NodeRecording', 'open_mcap_recorder']
+__all__ = ['NodeRecording', 'node_run_info', 'open_mcap_recorder']
 
 
 class NodeRecording:
@@ -114,6 +114,16 @@ def open_mcap_recorder(path: str, *, sim: Any, model: Any, node_name: str, names
         RecorderError: the file cannot be created (the message names it).
     """
     from excavator_dynamics.recording.recorder import Recorder
+
+    return Recorder(path, model=model, node_name=node_name, robot_description=robot_description,
+                    info=node_run_info(sim, model, publish_rate_hz=publish_rate_hz, sensors=sensors),
+                    namespace=namespace, on_error=on_error, published=published)
+
+
+def node_run_info(sim: Any, model: Any, *, publish_rate_hz: float, sensors: Any = None) -> dict[str, str]:
+    """The node's run as its recordings describe it (``excavator_dynamics`` metadata): the model, the rates,
+    the soil's configuration, the sensors' section and topics; everything but the state it starts from
+    (``runs.initial_state_info``, taken under the node's lock when recording starts)."""
     from excavator_dynamics.recording.runs import INITIAL_STATE_KEYS, scenario_run_info
 
     soil = sim.soil
@@ -122,9 +132,7 @@ def open_mcap_recorder(path: str, *, sim: Any, model: Any, node_name: str, names
     if sensors is not None:          # what the sensors are: the merged sensors: section and their topics
         info['sensors'] = json.dumps(sensors.config.raw)
         info['sensor_topics'] = json.dumps(list(sensors.keys))
-    return Recorder(path, model=model, node_name=node_name, robot_description=robot_description,
-                    info={k: v for k, v in info.items() if k not in INITIAL_STATE_KEYS},
-                    namespace=namespace, on_error=on_error, published=published)
+    return {k: v for k, v in info.items() if k not in INITIAL_STATE_KEYS}
 
 
 def _overrides(recorder: RecorderHooks, hook: str) -> bool:
