@@ -124,13 +124,18 @@ def test_the_digging_cycle_through_the_valves_in_hydraulic_actuation(loop_factor
     catches up after the end; the same cycle slowed to 6 s, within the valves' flow, tracks within 0.1 rad
     (measured offline, sim/joint_controller.py)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
 
     from msg_conversions.trajectory import limits_from_msg
     loop = loop_factory({'soil_resistance': 'paper', 'actuation': 'hydraulic'})
     assert loop.ctl.core.actuation == 'hydraulic'     # read from the sim node's parameter
     limits: list[Any] = []                            # ~/state/limits as a planner receives it
     sub = loop.h.probe.create_subscription(DiagnosticArray, '/excavator_controller/state/limits', limits.append, 10)
-    loop.until(lambda: sub.get_publisher_count() > 0, 'the controller to publish ~/state/limits')
+    errors: list[Any] = []                            # ~/state/error, published while someone listens
+    err_sub = loop.h.probe.create_subscription(JointState, '/excavator_controller/state/error', errors.append, 10)
+    loop.until(lambda: sub.get_publisher_count() > 0 and loop.ctl.limits_pub.get_subscription_count() > 0
+               and err_sub.get_publisher_count() > 0 and loop.ctl.error_pub.get_subscription_count() > 0,
+               'the controller and the probe to match on ~/state/limits and ~/state/error')
     loop.periods(1)
     loop.trajectory(trajectory_from_reference(REFERENCE))
     loop.periods(int(3.0 * 250))
@@ -146,6 +151,10 @@ def test_the_digging_cycle_through_the_valves_in_hydraulic_actuation(loop_factor
     warn = next(m for m in limits if limits_from_msg(m)['bucket'] == 'saturated').status[0]
     assert warn.level == warn.WARN and 'bucket saturated' in warn.message
     assert loop.ctl.chamber_pressures_pa is not None  # the sim's pressures arrive: the stall flags' input
+    loop.h.wait_for(lambda: len(errors) >= 700, what='~/state/error at the control rate')
+    assert list(errors[-1].name) == ['slew', 'boom', 'arm', 'bucket']
+    lag = max(abs(m.position[3]) for m in errors)   # the bucket's lag, as a planner sees it on the topic
+    assert 0.5 * err[3] <= lag <= err[3] * (1 + 1e-12), (lag, err[3])
     loop.periods(int(1.0 * 250))
     print('hydraulic, error 1 s after the end (rad):', np.abs(loop.errors[-1]))
     assert np.all(np.abs(loop.errors[-1]) < 0.03), loop.errors[-1]

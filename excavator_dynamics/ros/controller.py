@@ -417,19 +417,24 @@ class ExcavatorController(Node):
         if cmd is not None and cmd.saturated:
             self.get_logger().warning(f'command saturated ({self.core.saturated_count} so far)',
                                       throttle_duration_sec=1.0)
+        # the state topics at the control rate, built only for a subscriber (the demo has none: ~100 µs saved)
         reference, feedback, error = self._msgs
-        self.reference_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad,
-                                                    ref.velocities_rad_s, msg=reference))
-        self.feedback_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, q, qd, msg=feedback))
-        self.error_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad - q,
-                                                ref.velocities_rad_s - qd, msg=error))
+        if self.reference_pub.get_subscription_count():
+            self.reference_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad,
+                                                        ref.velocities_rad_s, msg=reference))
+        if self.feedback_pub.get_subscription_count():
+            self.feedback_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, q, qd, msg=feedback))
+        if self.error_pub.get_subscription_count():
+            self.error_pub.publish(joint_values_msg(JOINT_NAMES, self._t_ns, ref.positions_rad - q,
+                                                    ref.velocities_rad_s - qd, msg=error))
         saturated = np.zeros(4, dtype=bool) if cmd is None else cmd.saturated_joints
         stalled = (self.core.stalled(qd, cmd, self.chamber_pressures_pa) if cmd is not None else
                    np.zeros(4, dtype=bool))
         self.last_saturated, self.last_stalled = saturated, stalled
-        self._limits_msg = limits_msg(JOINT_NAMES, self._t_ns, saturated, stalled, hardware_id=self.sim_node_name,
-                                      msg=self._limits_msg)
-        self.limits_pub.publish(self._limits_msg)
+        if self.limits_pub.get_subscription_count():
+            self._limits_msg = limits_msg(JOINT_NAMES, self._t_ns, saturated, stalled,
+                                          hardware_id=self.sim_node_name, msg=self._limits_msg)
+            self.limits_pub.publish(self._limits_msg)
         self._q = q
         if self._goal is not None:
             self._goal_update(msg, ref, q, qd)
