@@ -517,10 +517,8 @@ class TrajectoryFollower:
             bad = np.flatnonzero((path > 0.0) & (err > path))
             if bad.size:
                 j = int(bad[0])
-                self._abort(q, f'path tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > '
-                               f'{path[j]:g} rad at t = {t_s:.3f} s', 'path')
-                assert self._hold is not None               # set by _abort
-                return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
+                return self._abort(q, f'path tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > '
+                                      f'{path[j]:g} rad at t = {t_s:.3f} s', 'path')
             return ref
         goal = np.asarray(tol.goal_rad, dtype=float)
         err = np.abs(act.end - q)
@@ -532,17 +530,19 @@ class TrajectoryFollower:
             return Reference(act.end.copy(), np.zeros(4), np.zeros(4))
         if tol.goal_time_s > 0.0 and t_s > act.end_s + tol.goal_time_s:
             j = int(bad[0])
-            self._abort(q, f'goal tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > {goal[j]:g} rad '
-                           f'{t_s - act.end_s:.3f} s after the end (goal_time {tol.goal_time_s:g} s)', 'goal')
-            assert self._hold is not None                   # set by _abort
-            return Reference(self._hold.copy(), np.zeros(4), np.zeros(4))
+            return self._abort(q, f'goal tolerance: {self.joint_names[j]} error {err[j]:.3g} rad > {goal[j]:g} '
+                                  f'rad {t_s - act.end_s:.3f} s after the end (goal_time {tol.goal_time_s:g} s)',
+                               'goal')
         return ref
 
-    def _abort(self, q: FloatArray, reason: str, violated: str) -> None:
+    def _abort(self, q: FloatArray, reason: str, violated: str) -> Reference:
+        """End the trajectory, aborted for ``reason``, holding q; returns the hold's reference."""
         assert self._active is not None
         ident, self._active = self._active.ident, None
-        self._hold = np.asarray(q, dtype=float).copy()
+        hold = np.asarray(q, dtype=float).copy()
+        self._hold = hold
         self._set_status('holding', 'aborted', reason, ident, violated)
+        return Reference(hold.copy(), np.zeros(4), np.zeros(4))
 
     def _velocity_positions(self, t_s: float) -> FloatArray:
         assert self._velocity is not None
