@@ -270,8 +270,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('warm', help="compile the numba kernels now (make setup does), so the node starts in seconds")
     p.add_argument('jobs', nargs='*', metavar='JOB',
-                   help='terms/FOUNDATION, control/FOUNDATION or RESISTANCE/ACTUATION/FOUNDATION such as '
-                   'fee/force/rigid (default: all of them)')
+                   help='terms/FOUNDATION, control or RESISTANCE/ACTUATION such as fee/force (default: all of '
+                   'them)')
     p.add_argument('--demo', action='store_true',
                    help="only excavator demo's kernels and excavator_sim's defaults (what make setup compiles)")
     p.add_argument('--workers', type=int, default=2, help='processes compiling at once (default: 2)')

@@ -1,8 +1,11 @@
-"""numba's on-disk cache cannot go stale: an edit to a helper a cached kernel inlines recompiles the kernel.
+"""The package's numba settings (dynamics/jit.py).
 
-The kernel here is ``kernel.four_bar`` (dynamics/kernel.py); the edit is a constant in ``rotations._mv``,
-which it inlines from another file, where numba's own stamp (the kernel's file alone) would miss it. The
-oracle is the same edited source run by the Python interpreter (NUMBA_DISABLE_JIT=1).
+numba's on-disk cache cannot go stale: an edit to a helper a cached kernel calls recompiles the kernel. The
+kernel here is ``kernel.four_bar`` (dynamics/kernel.py); the edit is a constant in ``rotations._mv``, which
+it calls from another file (its code compiled into the kernel's), where numba's own stamp (the kernel's
+file alone) would miss it. The oracle is the same edited source run by the Python interpreter
+(NUMBA_DISABLE_JIT=1). And a kernel compiles once for each type of its arguments, not once for each
+constant that compiled code passes it.
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +44,7 @@ def _run(root: Path, cache: Path, *, jit_disabled: bool = False) -> np.ndarray:
     return np.array(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-def test_an_edit_in_an_inlined_helper_recompiles_the_cached_kernel(tmp_path: Path) -> None:
+def test_an_edit_in_a_called_helper_recompiles_the_cached_kernel(tmp_path: Path) -> None:
     root = tmp_path / 'tree'
     shutil.copytree(jit.PACKAGE_DIR, root / jit.PACKAGE_DIR.name, ignore=shutil.ignore_patterns('__pycache__'))
     cache = tmp_path / 'numba_cache'
@@ -69,3 +73,23 @@ def test_the_stamp_covers_the_import_closure_and_nothing_else() -> None:
                  for p in jit._closure(jit.PACKAGE_DIR / 'sim' / 'simulator.py')}
     assert closure < simulator and 'hydraulics/kernel.py' in simulator
     assert not any(name.startswith(('ros/', 'recording/')) for name in simulator)
+
+
+def _flagged(x: float, flag: bool) -> float:
+    return x + 1.0 if flag else x - 1.0
+
+
+def _calls_with_constants(x: float) -> float:
+    return _flagged(x, True) + _flagged(x, False) + _flagged(x, x > 0.0)
+
+
+def test_constants_passed_by_compiled_code_compile_one_specialisation() -> None:
+    """numba's own njit compiles ``_flagged`` three times here (for Literal[bool](True), Literal[bool](False)
+    and bool: what made the hydraulic rates compile three times, issue 19); the package's njit once."""
+    import numba
+
+    for make, specialisations in ((numba.njit, 3), (jit.njit(), 1)):
+        callee = make(_flagged)
+        caller = make(types.FunctionType(_calls_with_constants.__code__, {'_flagged': callee}))
+        assert caller(2.0) == 3.0 + 1.0 + 3.0
+        assert len(callee.signatures) == specialisations, (make, callee.signatures)

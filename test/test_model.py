@@ -305,6 +305,21 @@ def test_rk4_into_outputs_and_in_place_equal_new_arrays(foundation):
         m.rk4(q, qd, 1e-3, 1, act[:3], tip)
 
 
+@pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
+def test_the_dynamics_refuse_vectors_of_the_wrong_length(foundation):
+    """A tau, qdd or qd with fewer entries than coordinates (the four joints' on the deformable foundation's
+    ten) is refused, not read past: the forward dynamics returned whatever lay beyond it (nan, 1e211)."""
+    m = load_model(foundation=foundation)
+    q, qd = m.state_from_joints(), np.zeros(m.dof)
+    short = np.ones(m.dof - 1)
+    for call in (lambda: m.forward_dynamics(q, qd, short), lambda: m.inverse_dynamics(q, qd, short),
+                 lambda: m.forward_dynamics(q, qd[:-1], np.ones(m.dof)), lambda: m.bias_forces(q, qd[:-1])):
+        with pytest.raises(ValueError, match='one entry per generalized coordinate'):
+            call()
+    with pytest.raises(ValueError, match='tip_force must have 3 entries'):
+        m.forward_dynamics(q, qd, np.ones(m.dof), tip_force_n=np.zeros(2))
+
+
 def test_end_stops_stop_the_motion(rigid):
     """Cylinders slammed out and in with 1.5-3 times their holding forces: every joint stays within its
     stroke-derived range but for the stiff contact's overtravel (a few cm of stroke at full-speed impact),

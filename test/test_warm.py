@@ -17,12 +17,11 @@ ENV = {**os.environ, 'PYTHONPATH': REPO}
 
 def test_the_jobs_cover_every_configuration_and_refuse_an_unknown_one():
     names = job_names()
-    foundations = ('rigid', 'deformable')
-    assert names[:4] == ['terms/rigid', 'terms/deformable', 'control/rigid', 'control/deformable']
-    assert sorted(names[4:]) == sorted(f'{r}/{a}/{f}' for r in ('none', 'fee', 'paper') for a in ('force', 'hydraulic')
-                                       for f in foundations)
-    with pytest.raises(ValueError, match="unknown job 'sand/force/rigid'"):
-        run_job('sand/force/rigid')
+    assert names[:3] == ['terms/rigid', 'terms/deformable', 'control']
+    assert sorted(names[3:]) == sorted(f'{r}/{a}' for r in ('none', 'fee', 'paper') for a in ('force', 'hydraulic'))
+    assert names[3] == 'none/force'                       # the step every other one links in, first
+    with pytest.raises(ValueError, match="unknown job 'sand/force'"):
+        run_job('sand/force')
 
 
 def test_the_set_up_compiles_the_demos_and_the_default_nodes_kernels():
@@ -38,13 +37,13 @@ def test_the_set_up_compiles_the_demos_and_the_default_nodes_kernels():
     node = read_yaml(config_dir() / 'excavator_sim.yaml')['/**/excavator_sim']['ros__parameters']
     for conf in (*demos, node):
         foundation, resistance, actuation = conf['foundation'], conf['soil_resistance'], conf.get('actuation', 'force')
-        assert {f'terms/{foundation}', f'{resistance}/{actuation}/{foundation}'} <= set(DEMO), conf
+        assert {f'terms/{foundation}', f'{resistance}/{actuation}'} <= set(DEMO), conf
     assert DEMO[:2] == ['terms/rigid', 'terms/deformable']       # the soil's step links both terms
-    assert 'control/rigid' in DEMO and len(DEMO) == 5
+    assert 'control' in DEMO and len(DEMO) == 5
 
 
 def test_a_log_gets_a_plain_line_per_job_with_count_and_elapsed_time():
-    out = subprocess.run([*WARM, 'none/force/rigid', 'control/rigid'], capture_output=True, text=True, env=ENV,
+    out = subprocess.run([*WARM, 'none/force', 'control'], capture_output=True, text=True, env=ENV,
                          timeout=900)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
@@ -61,7 +60,7 @@ def test_a_terminal_gets_one_updating_line():
     pid, fd = pty.fork()
     if pid == 0:                                          # the child: warm on the terminal
         os.environ['PYTHONPATH'] = REPO
-        os.execv(sys.executable, [*WARM, 'none/force/rigid', '--workers', '1'])
+        os.execv(sys.executable, [*WARM, 'none/force', '--workers', '1'])
     chunks = []
     while True:
         try:
@@ -81,14 +80,18 @@ def test_a_terminal_gets_one_updating_line():
 
 
 def test_a_job_waits_for_the_jobs_whose_kernels_it_links_in():
-    """Both terms before anything else (the step links both); a soil job after the first soil job of its
-    actuation and foundation (they share the coupled step): no two processes compile the same kernel."""
+    """Both terms before anything else (every step links both); a step after the steps before it that it
+    shares code with (the plain step, its actuation's, its soil's coupled step): no two processes compile the
+    same kernel."""
     from excavator_dynamics.sim.warm import _prerequisites
     names = job_names()
+    terms = {'terms/rigid', 'terms/deformable'}
     assert _prerequisites('terms/rigid', names) == set()
-    assert _prerequisites('control/rigid', names) == {'terms/rigid', 'terms/deformable'}
-    assert _prerequisites('none/force/rigid', names) == {'terms/rigid', 'terms/deformable'}
-    assert _prerequisites('fee/force/rigid', names) == {'terms/rigid', 'terms/deformable'}
-    assert _prerequisites('paper/force/rigid', names) == {'terms/rigid', 'terms/deformable', 'fee/force/rigid'}
-    assert _prerequisites('paper/force/rigid', DEMO) == {'terms/rigid', 'terms/deformable'}   # DEMO's order
-    assert _prerequisites('fee/force/rigid', DEMO) == {'terms/rigid', 'terms/deformable', 'paper/force/rigid'}
+    assert _prerequisites('control', names) == terms
+    assert _prerequisites('none/force', names) == terms
+    assert _prerequisites('none/hydraulic', names) == terms | {'none/force'}
+    assert _prerequisites('fee/force', names) == terms | {'none/force'}
+    assert _prerequisites('fee/hydraulic', names) == terms | {'none/force', 'none/hydraulic', 'fee/force'}
+    assert _prerequisites('paper/force', names) == terms | {'none/force', 'fee/force'}
+    assert _prerequisites('fee/force', DEMO) == terms                                # DEMO has no plain step
+    assert _prerequisites('paper/force', DEMO) == terms | {'fee/force'}

@@ -32,6 +32,14 @@ def _inputs(n: int, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray
         raise ValueError('actuators must have 4 entries (slew torque, 3 cylinder forces), tip_force 3')
 
 
+@njit(cache=_CACHE, inline='always')
+def _vectors(n: int, qd: FloatArray, v: FloatArray, tip_force: FloatArray) -> None:
+    if qd.shape[0] != n or v.shape[0] != n:
+        raise ValueError('qd and qdd (or tau) must have one entry per generalized coordinate')
+    if tip_force.shape[0] != 3:
+        raise ValueError('tip_force must have 3 entries (world frame, N)')
+
+
 @njit(cache=_CACHE)
 def mass_matrix(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     """M(q) into out (n, n)."""
@@ -60,6 +68,7 @@ def inverse_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArr
     """tau = M qdd + h - J_K^T F_K into out (n,); bias forces h alone with qdd = 0 and F_K = 0."""
     args = unpack(p)
     n = _dof(args, q)
+    _vectors(n, qd, qdd, tip_force)
     ws = np.empty(k.workspace_size(n))
     m_mat, _, f, jk, ds, _ = k._solve_views(ws, n)
     k._terms_into(unowned(q), unowned(qd), p, ws, m_mat, f, jk, ds)
@@ -77,6 +86,7 @@ def forward_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatArr
     """qdd = M^-1 (f_p + tau + J_K^T F_K) into out (n,)."""
     args = unpack(p)
     n = _dof(args, q)
+    _vectors(n, qd, tau, tip_force)
     ws = np.empty(k.workspace_size(n))
     m_mat, chol, f, jk, ds, _ = k._solve_views(ws, n)
     k._terms_into(unowned(q), unowned(qd), p, ws, m_mat, f, jk, ds)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
 
 from numba import njit as _njit
+from numba import types
 from numba.core import caching
 
 if TYPE_CHECKING:
@@ -37,8 +38,32 @@ class _Jit(Protocol):
 
 
 def njit(**options: Any) -> _Jit:
-    """numba.njit with IEEE division (inf/nan, no ZeroDivisionError checks in the hot loops)."""
-    return cast(_Jit, _njit(error_model='numpy', **options))   # numba's stubs cannot pick the overload from **options
+    """numba.njit with IEEE division (inf/nan, no ZeroDivisionError checks in the hot loops), compiled once
+    for each type of its arguments, not once for each constant value compiled code calls it with
+    (:func:`_unliteral`)."""
+    jit = _njit(error_model='numpy', **options)
+
+    def decorate(fn: _F) -> Dispatcher[_F]:
+        return _unliteral(jit(fn))
+    return cast(_Jit, decorate)   # numba's stubs cannot pick the overload from **options
+
+
+def _unliteral(dispatcher: Dispatcher[_F]) -> Dispatcher[_F]:
+    """`dispatcher`, typing its calls from compiled code on the arguments' plain types.
+
+    numba types a constant argument of a compiled call as its literal (``Literal[bool](True)``,
+    ``Literal[int](1)``) and compiles the callee once for each value it is called with: ``rates(..., True)`` and
+    ``rates(..., False)`` were two compiles of the same code (issue 19). Where a kernel wants a constant folded
+    (the number of coordinates), it inlines its callee (``inline='always'``), which this does not touch.
+    """
+    typed = getattr(dispatcher, 'get_call_template', None)
+    if typed is None:                     # NUMBA_DISABLE_JIT=1: njit returns the Python function itself
+        return dispatcher
+
+    def get_call_template(args: tuple[Any, ...], kws: dict[str, Any]) -> Any:
+        return typed(tuple(types.unliteral(a) for a in args), {k: types.unliteral(v) for k, v in kws.items()})
+    dispatcher.get_call_template = get_call_template  # type: ignore[method-assign, assignment]
+    return dispatcher
 
 
 def _module_file(module: str) -> Path | None:

@@ -93,7 +93,24 @@ def _kinematics_into(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, 
                      ws: FloatArray) -> None:
     """Recursive kinematics, eqs. (4)-(7) with (10)-(11), and (34)-(37) on the deformable foundation, into
     the views of :func:`_kin_views` (see :func:`kinematics` for what they hold)."""
-    _kinematics_n(q.shape[0], q, qd, ell, ell_c, axes, ws)
+    if q.shape[0] == 10:
+        _kinematics_10(q, qd, ell, ell_c, axes, ws)
+    else:
+        _kinematics_4(q, qd, ell, ell_c, axes, ws)
+
+
+@njit(cache=_CACHE)
+def _kinematics_4(q: FloatArray, qd: FloatArray, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                  ws: FloatArray) -> None:
+    """:func:`_kinematics_n` on the rigid foundation (n = 4)."""
+    _kinematics_n(4, q, qd, ell, ell_c, axes, ws)
+
+
+@njit(cache=_CACHE)
+def _kinematics_10(q: FloatArray, qd: FloatArray, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                   ws: FloatArray) -> None:
+    """:func:`_kinematics_n` on the deformable foundation (n = 10)."""
+    _kinematics_n(10, q, qd, ell, ell_c, axes, ws)
 
 
 @njit(cache=_CACHE, inline='always')
@@ -353,7 +370,10 @@ def _terms_n(n: int, q: FloatArray, qd: FloatArray, params: FloatArray, ws: Floa
     (mode, gravity, mass, inertia, ell, ell_c, axes, tip, anchors, links, branch, stop_q, stop_k, stop_c,
      contact_pts, contact_k, contact_c, ground_z, grip, lin_k, lin_c) = unpack(params)
     j0 = n - 4
-    _kinematics_n(n, q, qd, ell, ell_c, axes, ws)
+    if n == 10:
+        _kinematics_10(q, qd, ell, ell_c, axes, ws)
+    else:
+        _kinematics_4(q, qd, ell, ell_c, axes, ws)
     rot, arot, r_o, r_c, omega, jw, jv, eps_b, acc_b = _kin_views(ws, n)
     m_mat, f, jk = window(m_mat, 0, (n, n)), window(f, 0, (n,)), window(jk, 0, (3, n))
     iw = window(ws, 165 + 30 * n, (3, n))

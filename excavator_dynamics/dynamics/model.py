@@ -39,8 +39,7 @@ from .limits import end_stops, joint_limits
 from .model_file import ModelParameters, load_parameters
 from .packing import bind
 
-_NO_FORCE = np.zeros(3)
-_NO_FORCE.setflags(write=False)
+_NO_FORCE = np.zeros(3)   # writable: to numba a read-only array is another type, and another compile of the kernel
 
 
 _ARRAY = np.ndarray

@@ -13,20 +13,20 @@ from .jit import njit
 _CACHE = True
 
 
-@njit(cache=_CACHE, inline='always')
+@njit(cache=_CACHE)
 def _c3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
     """(a0, a1, a2) x (b0, b1, b2) on scalars, so that the hot loops allocate nothing."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=_CACHE, inline='always')
+@njit(cache=_CACHE)
 def _mtv(a: FloatArray, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """a^T x for a 3 x 3 a, on scalars."""
     return (a[0, 0] * x0 + a[1, 0] * x1 + a[2, 0] * x2, a[0, 1] * x0 + a[1, 1] * x1 + a[2, 1] * x2,
             a[0, 2] * x0 + a[1, 2] * x1 + a[2, 2] * x2)
 
 
-@njit(cache=_CACHE, inline='always')
+@njit(cache=_CACHE)
 def _mv(a: FloatArray, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """a x for a 3 x 3 a, on scalars."""
     return (a[0, 0] * x0 + a[0, 1] * x1 + a[0, 2] * x2, a[1, 0] * x0 + a[1, 1] * x1 + a[1, 2] * x2,

@@ -10,18 +10,19 @@ A view does not keep its array alive: numba frees a local array right after the 
 it, so a function that takes views of a local array names it once more after its last use of a view
 (:func:`keep_alive`), or passes the array itself on.
 
-numba's on-disk cache keys a kernel on its own file only: after changing this file, delete the cached
-kernels (``__pycache__/*.nbi``, ``*.nbc`` under excavator_dynamics/dynamics) before timing or testing.
+:func:`window` and :func:`keep_alive` are intrinsics: numba generates their code in place, with no function
+of their own to compile or inline at each of their many call sites (issue 19).
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
-from numba import carray, njit, types
+from numba import carray, types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
+from numba.np.arrayobj import populate_array
 
 from ..conventions import FloatArray
 
@@ -60,10 +61,29 @@ def _unowned(a):  # type: ignore[no-untyped-def]
     return lambda a: a
 
 
-@njit(inline='always')
-def window(a: FloatArray, offset: int, shape: int | tuple[int, ...]) -> FloatArray:
-    """The elements offset, offset + 1, ... of the C-contiguous a, as an unowned array of `shape`."""
-    return carray(_data_at(a, offset), shape)
+def _window(typingctx: Any, a: Any, offset: Any, shape: Any) -> tuple[Any, Any]:
+    """The typing and code of :func:`window`."""
+    dims = [shape] if isinstance(shape, types.Integer) else list(shape)
+    sig = types.Array(a.dtype, len(dims), 'C')(a, offset, shape)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        data = cgutils.gep(builder, data, args[1])
+        values = [args[2]] if isinstance(shape, types.Integer) else cgutils.unpack_tuple(builder, args[2], len(dims))
+        extents = [context.cast(builder, v, t, types.intp) for v, t in zip(values, dims)]
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(context.get_data_type(a.dtype)))
+        strides = [itemsize]
+        for extent in reversed(extents[1:]):
+            strides.insert(0, builder.mul(strides[0], extent))
+        out = context.make_array(signature.return_type)(context, builder)
+        populate_array(out, data=data, shape=extents, strides=strides, itemsize=itemsize, meminfo=None)
+        return out._getvalue()
+    return sig, codegen
+
+
+#: The elements offset, offset + 1, ... of the C-contiguous a, as an unowned C-contiguous array of `shape` (an
+#: int or a tuple of ints): generated in place, so that a call costs no compile of its own.
+window = cast(Callable[[FloatArray, int, 'int | tuple[int, ...]'], FloatArray], intrinsic(_window))
 
 
 @_intrinsic

@@ -118,7 +118,8 @@ def feedforward_pd_state_kernel(q: FloatArray, qd: FloatArray, q_ref: FloatArray
     qdf[j0:] = qd_ref
     m_mat, f, jk, _ = k.dynamics_terms(qf, qdf, p)
     args = unpack(p)
-    _, ds, _ = k.cylinders(q[j0:], args[8], args[9], args[10], args[4], args[6])   # anchors, links, branch, ell, axes
+    # anchors, links, the branch (a float, as Python passes it: one compile), ell, axes
+    _, ds, _ = k.cylinders(q[j0:], args[8], args[9], float(args[10]), args[4], args[6])
     for j in range(4):
         c = j0 + j                                         # ID: M qdd_ref - f_p - J_K^T F_K, eq. (8)
         tau = -f[c] - (jk[0, c] * tip_force[0] + jk[1, c] * tip_force[1] + jk[2, c] * tip_force[2])

@@ -1,11 +1,11 @@
 """Compile (or load from numba's cache) the kernels a run calls, as jobs that worker processes share out.
 
-A job is a name from :func:`job_names`, each for one foundation: ``terms/<foundation>`` (the model's terms,
-``kernel._terms_4`` or ``_terms_10``, which every other kernel links in: the most of the compile),
-``control/<foundation>`` (the example commander's law, excavator_controller's two laws and the model calls they
-make) or
-``<resistance>/<actuation>/<foundation>`` (a Simulator's step and snapshot with that soil resistance and
-actuation, and the node's hold law and divergence check on it). Jobs run in separate processes
+A job is a name from :func:`job_names`: ``terms/<foundation>`` (the model's terms, ``kernel._terms_4`` or
+``_terms_10``, which every other kernel links in), ``control`` (the example commander's law,
+excavator_controller's two laws and the model calls they make) or ``<resistance>/<actuation>`` (a Simulator's
+step and snapshot with that soil resistance and actuation, and the node's hold law and divergence check on it,
+on both foundations). Only the terms depend on the foundation: every other kernel dispatches on the number of
+coordinates at run time and links both terms, so it compiles once for both. Jobs run in separate processes
 (:func:`warm`), so the two cores compile at once; each writes its kernels to numba's cache, which every later
 process loads. A job starts once the jobs whose kernels it links in are cached (:func:`_prerequisites`), so
 that no two processes compile the same code. :data:`DEMO` is what ``make setup`` compiles (``excavator warm
@@ -23,35 +23,43 @@ import numpy as np
 
 from ..conventions import ACTUATIONS, FOUNDATIONS, SOIL_RESISTANCES
 
+#: The soil resistances in the order their step jobs start: without soil first, whose step every other
+#: links in, then the first resistance, whose coupled step the others link in (measured, 24 Dec, after the
+#: terms: none/force 10 s alone; fee/force 17.7 s alone, 7.7 s after it; none/hydraulic 22.8 s alone, 11 s
+#: after it).
+_RESISTANCE_ORDER = ('none', 'fee', 'paper')
+
 
 def job_names(resistances: Sequence[str] = SOIL_RESISTANCES, actuations: Sequence[str] = ACTUATIONS,
               foundations: Sequence[str] = FOUNDATIONS) -> list[str]:
-    """The jobs that compile every kernel of these configurations, the terms first."""
-    return ([f'terms/{f}' for f in foundations] + [f'control/{f}' for f in foundations]
-            + [f'{r}/{a}/{f}' for f in foundations for a in actuations for r in resistances])
+    """The jobs that compile every kernel of these configurations: the terms of each foundation, the
+    control laws, then the steps in :data:`_RESISTANCE_ORDER` (each actuation in the order of ACTUATIONS)."""
+    steps = [f'{r}/{a}' for r in _RESISTANCE_ORDER if r in resistances for a in ACTUATIONS if a in actuations]
+    return [f'terms/{f}' for f in foundations] + ['control'] + steps
 
 
-#: ``excavator demo`` (rigid, the paper's resistance, force actuation, the commander) and ``excavator_sim``'s
+#: ``excavator demo`` (rigid, the paper's resistance, force actuation, the controller) and ``excavator_sim``'s
 #: defaults (config/excavator_sim.yaml: rigid, fee, force): what ``make setup`` compiles. With the 10-DOF
-#: terms too: the forward dynamics dispatches on n at run time, so the soil's coupled step links both terms;
-#: compiled beside the 4-DOF ones at the start, not inside a soil job (64 s instead of 79 s, measured A/B).
-DEMO = ['terms/rigid', 'terms/deformable', *job_names(('paper', 'fee'), ('force',), ('rigid',))[1:]]
+#: terms too: the forward dynamics dispatches on n at run time, so every step links both terms.
+DEMO = job_names(('fee', 'paper'), ('force',), FOUNDATIONS)
 
 
 def _prerequisites(name: str, names: Sequence[str]) -> set[str]:
-    """The jobs among `names` whose kernels job `name` links in, to be cached before it starts: every terms
-    job (the forward dynamics dispatches on n at run time, so a step links both terms), and for a soil job
-    the first soil job of its actuation and foundation (they share the coupled step, the most of theirs)."""
+    """The jobs before `name` in `names` whose kernels job `name` links in, to be cached before it starts:
+    every terms job (a step links both terms); for a step job ``R/A``, the steps before it that share its
+    actuation's step (``none/A``), the force-driven step of its resistance (``R/force``), the plain step
+    (``none/force``) and its soil's coupled step (the first resistance's, ``fee/A``)."""
     if name.startswith('terms/'):
         return set()
-    before = {job for job in names if job.startswith('terms/')}
-    what, _, foundation = name.rpartition('/')
-    resistance, _, actuation = what.partition('/')
-    if actuation and resistance != 'none':
-        soil = [job for job in names if job.endswith(f'/{actuation}/{foundation}') and not job.startswith('none/')]
-        if soil and soil[0] != name:
-            before.add(soil[0])
-    return before
+    before = set(names[:list(names).index(name)]) if name in names else set(names)
+    terms = {job for job in before if job.startswith('terms/')}
+    if name == 'control':
+        return terms
+    resistance, _, actuation = name.partition('/')
+    shared = {f'none/{actuation}', f'{resistance}/force', 'none/force'}
+    if resistance != 'none':
+        shared |= {f'{r}/{actuation}' for r in _RESISTANCE_ORDER[1:] if r in SOIL_RESISTANCES}
+    return terms | (shared & before)
 
 
 def run_job(name: str) -> float:
@@ -65,27 +73,31 @@ def run_job(name: str) -> float:
     from .simulator import Simulator
 
     if name not in job_names():
-        raise ValueError(f'warm: unknown job {name!r}: expected terms/FOUNDATION, control/FOUNDATION or '
-                         f'RESISTANCE/ACTUATION/FOUNDATION with foundation one of {FOUNDATIONS}, resistance one '
-                         f'of {SOIL_RESISTANCES} and actuation one of {ACTUATIONS}')
+        raise ValueError(f'warm: unknown job {name!r}: expected terms/FOUNDATION, control or RESISTANCE/ACTUATION '
+                         f'with foundation one of {FOUNDATIONS}, resistance one of {SOIL_RESISTANCES} and '
+                         f'actuation one of {ACTUATIONS}')
     t0 = time.perf_counter()
-    what, _, foundation = name.rpartition('/')
-    model = load_model(foundation=foundation)
-    q = model.state_from_joints()
-    qd = np.zeros_like(q)
-    if what == 'terms':                                   # the terms of one n only, as the kernels call them
+    if name.startswith('terms/'):                         # the terms of one n only, as the kernels call them
+        model = load_model(foundation=name.partition('/')[2])
+        q = model.state_from_joints()
         n = q.shape[0]
         terms = k._terms_10 if n == 10 else k._terms_4
-        terms(q, qd, model.bound_parameters, np.empty(k.workspace_size(n)), np.empty((n, n)),
+        terms(q, np.zeros(n), model.bound_parameters, np.empty(k.workspace_size(n)), np.empty((n, n)),
               np.empty(n), np.empty((3, n)), np.empty(3))
-    elif what == 'control':
-        model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
-        model.bucket_tip(q, qd)
-        feedforward_pd(model, 0.0, q, qd)                  # the commander's law
-        for actuation in ACTUATIONS:                       # excavator_controller's laws
-            TrajectoryController(model, actuation=actuation).update(0.0, q[model.joint_index], qd[model.joint_index])
-    else:
-        resistance, _, actuation = what.partition('/')
+        return time.perf_counter() - t0
+    for foundation in FOUNDATIONS:                        # the same kernels: the second costs a few types
+        model = load_model(foundation=foundation)
+        q = model.state_from_joints()
+        qd = np.zeros_like(q)
+        if name == 'control':
+            model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
+            model.bucket_tip(q, qd)
+            feedforward_pd(model, 0.0, q, qd)              # the commander's law
+            for actuation in ACTUATIONS:                   # excavator_controller's laws
+                TrajectoryController(model, actuation=actuation).update(0.0, q[model.joint_index],
+                                                                        qd[model.joint_index])
+            continue
+        resistance, _, actuation = name.partition('/')
         soil = None if resistance == 'none' else load_soil(model, overrides={'resistance': resistance})
         sim = Simulator(model, soil=soil, actuation=actuation)   # compiles the step's kernels
         sim.step(2)
