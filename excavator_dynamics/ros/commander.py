@@ -177,7 +177,8 @@ class DiggingCommander(Node):
         self.slew_torque_limit_nm = slew_torque_limit_nm
         self.lockstep = lockstep
         self.stale_after_s = float(stale_after_s)
-        self.bound_rad = float(bound_rad)
+        # the verdict's bound, settable as a parameter (``--ros-args -p bound_rad:=0.01``) for a loaded machine
+        self.bound_rad = float(self.declare_parameter('bound_rad', float(bound_rad)).value)
         self.sim_node_name = sim_node_name
         ns = namespace or '/'
         self._names = tuple(model.joint_names)
