@@ -23,18 +23,18 @@ import numpy as np
 
 from ..conventions import ACTUATIONS, FOUNDATIONS, SOIL_RESISTANCES
 
-#: The soil resistances in the order their step jobs start: without soil first, whose step every other
-#: links in, then the first resistance, whose coupled step the others link in (measured, 24 Dec, after the
-#: terms: none/force 10 s alone; fee/force 17.7 s alone, 7.7 s after it; none/hydraulic 22.8 s alone, 11 s
-#: after it).
-_RESISTANCE_ORDER = ('none', 'fee', 'paper')
+#: The step jobs start in the order of SOIL_RESISTANCES (without soil first, whose step every other links in,
+#: then the first resistance, whose coupled step the others link in), each in the order of ACTUATIONS
+#: (measured, 24 Dec, after the terms: none/force 10 s alone; fee/force 17.7 s alone, 7.7 s after it;
+#: none/hydraulic 22.8 s alone, 11 s after it).
+assert SOIL_RESISTANCES[0] == 'none' and ACTUATIONS[0] == 'force'
 
 
 def job_names(resistances: Sequence[str] = SOIL_RESISTANCES, actuations: Sequence[str] = ACTUATIONS,
               foundations: Sequence[str] = FOUNDATIONS) -> list[str]:
     """The jobs that compile every kernel of these configurations: the terms of each foundation, the
-    control laws, then the steps in :data:`_RESISTANCE_ORDER` (each actuation in the order of ACTUATIONS)."""
-    steps = [f'{r}/{a}' for r in _RESISTANCE_ORDER if r in resistances for a in ACTUATIONS if a in actuations]
+    control laws, then the steps (in the order of SOIL_RESISTANCES, then of ACTUATIONS)."""
+    steps = [f'{r}/{a}' for r in SOIL_RESISTANCES if r in resistances for a in ACTUATIONS if a in actuations]
     return [f'terms/{f}' for f in foundations] + ['control'] + steps
 
 
@@ -48,7 +48,7 @@ def _prerequisites(name: str, names: Sequence[str]) -> set[str]:
     """The jobs before `name` in `names` whose kernels job `name` links in, to be cached before it starts:
     every terms job (a step links both terms); for a step job ``R/A``, the steps before it that share its
     actuation's step (``none/A``), the force-driven step of its resistance (``R/force``), the plain step
-    (``none/force``) and its soil's coupled step (the first resistance's, ``fee/A``)."""
+    (``none/force``) and its soil's coupled step (the first resistance's: ``fee/A``)."""
     if name.startswith('terms/'):
         return set()
     before = set(names[:list(names).index(name)]) if name in names else set(names)
@@ -58,7 +58,7 @@ def _prerequisites(name: str, names: Sequence[str]) -> set[str]:
     resistance, _, actuation = name.partition('/')
     shared = {f'none/{actuation}', f'{resistance}/force', 'none/force'}
     if resistance != 'none':
-        shared |= {f'{r}/{actuation}' for r in _RESISTANCE_ORDER[1:] if r in SOIL_RESISTANCES}
+        shared.add(f'{SOIL_RESISTANCES[1]}/{actuation}')
     return terms | (shared & before)
 
 
