@@ -43,12 +43,17 @@ class Loop:
         self.references: list[np.ndarray] = []
         self._pubs: dict[str, Any] = {}
 
-    def until(self, condition: Any, what: str, timeout_s: float = 20.0) -> None:
+    def until(self, condition: Any, what: str, timeout_s: float = 20.0, *, spin: bool = True) -> None:
+        """Wait for ``condition``, spinning the controller (``spin``) or only polling it every 0.2 ms (a
+        condition of the sim node, whose executor is the harness's thread)."""
         deadline = time.monotonic() + timeout_s
         while not condition():
             if time.monotonic() > deadline:
                 raise HarnessTimeout(f'timed out after {timeout_s:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.002)
+            if spin:
+                self.executor.spin_once(timeout_sec=0.002)
+            else:
+                time.sleep(0.0002)
 
     def periods(self, n: int) -> None:
         node, ctl = self.h.node, self.ctl
@@ -57,9 +62,9 @@ class Loop:
             answered = ctl.command_count
             taken = node.accepted_command_count + node.rejected_command_count
             node.step(node.steps_per_publish)
-            self.until(lambda: ctl.command_count > answered and
-                       node.accepted_command_count + node.rejected_command_count >= taken + per_answer,
-                       'the controller to answer the joint state and the sim to take the command')
+            self.until(lambda: ctl.command_count > answered, 'the controller to answer the joint state')
+            self.until(lambda: node.accepted_command_count + node.rejected_command_count >= taken + per_answer,
+                       'the sim to take the command', spin=False)
             self.errors.append(ctl.last_error_rad.copy())
             self.references.append(ctl.last_reference.positions_rad.copy())
 
