@@ -24,14 +24,14 @@ $(STAMP): setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[$(ROS_EXTRA),test,plot,view,colcon,dask,sensors]'
-	$(BIN)/excavator warm --demo    # numba's first compile of the demo's and the default node's kernels, on two processes (about 45 s), so they start in seconds
+	$(BIN)/excavator warm --demo    # numba's first compile of the demo's and the default node's kernels, on two processes (45 s or less), so they start in seconds
 	touch $@
 
 demo: $(STAMP)
 	$(BIN)/excavator demo
 
 test: $(STAMP)
-	$(BIN)/excavator warm    # the kernels of every other configuration (about 1 min the first time; seconds once cached)
+	$(BIN)/excavator warm    # the kernels of every other configuration (about 20 s the first time; seconds once cached)
 	$(BIN)/python -m pytest -q test
 
 test-jazzy:
