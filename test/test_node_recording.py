@@ -158,6 +158,29 @@ def test_a_start_up_signal_that_a_library_swallowed_still_ends_the_start_up():
     assert out.stdout.strip() == 'SIGINT during start-up'
 
 
+@pytest.mark.parametrize('signalled', [True, False])
+def test_a_start_up_signal_an_extension_module_turned_into_an_import_error_ends_the_process_with_0(signalled):
+    """CI, stop 27: a SIGINT 0.89 s after the start reached the handlers while scipy.optimize's HiGHS module
+    initialised; the module turned the handler's StartupInterrupted into ``ImportError: initialization
+    failed`` and the process ended with a traceback and exit code 1. An error caused by the signal's exception
+    ends it as the signal does (0); the same error with no signal behind it still fails. The import is
+    played by a stand-in for ``entry_points._run`` that does what a pybind11 module's initialisation does."""
+    code = ('import os, signal\n'
+            'import excavator_dynamics.ros.entry_points as entry_points\n'
+            'def _run(module, program):\n'
+            '    try:\n'
+            f'        {"os.kill(os.getpid(), signal.SIGINT)" if signalled else "raise RuntimeError(module)"}\n'
+            '    except BaseException as exc:\n'
+            "        raise ImportError('initialization failed') from exc\n"
+            'entry_points._run = _run\n'
+            'entry_points.excavator_sim()\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    if signalled:
+        assert out.returncode == 0 and not out.stderr, out.stderr
+    else:
+        assert out.returncode == 1 and 'ImportError: initialization failed' in out.stderr, out.stderr
+
+
 def test_the_commander_against_a_sim_at_its_defaults_says_how_to_start_the_sim(tmp_path, wait_until):
     """Issue 22: ``excavator_sim`` then ``excavator_commander`` (the two-process path) failed with a 0.56 rad
     error and 519 of 701 commands saturated: the cycle starts at the paper's pose with its digging force,

@@ -59,13 +59,15 @@ def _run(module: str, program: str) -> None:
 def excavator_sim() -> None:
     """``excavator_sim``: the simulator node (excavator_dynamics.ros.node, run by ros.startup). Its signal
     handlers go in first, before the imports that take seconds under load (ros/shutdown.py)."""
-    from excavator_dynamics.ros.shutdown import ShutdownSignals, StartupInterrupted
+    from excavator_dynamics.ros.shutdown import ShutdownSignals, StartupInterrupted, from_interruption
     if not asked_for_help(sys.argv):
         ShutdownSignals.install()
     try:
         _run('excavator_dynamics.ros.startup', 'excavator_sim')
-    except StartupInterrupted:          # during the imports: nothing started, nothing to finish
-        raise SystemExit(0) from None
+    except (Exception, StartupInterrupted) as exc:   # not SystemExit: start-up's own verdicts pass through
+        if not from_interruption(exc):
+            raise
+        raise SystemExit(0) from None   # a signal during the imports: nothing started, nothing to finish
 
 
 def excavator_controller() -> None:

@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ['ShutdownSignals', 'StartupInterrupted', 'signals_deferred']
+__all__ = ['ShutdownSignals', 'StartupInterrupted', 'from_interruption', 'signals_deferred']
 
 _installed: ShutdownSignals | None = None
 
@@ -32,6 +32,21 @@ class StartupInterrupted(BaseException):
     def __init__(self, signum: int) -> None:
         super().__init__(f'{signal.Signals(signum).name} during start-up')
         self.signum = signum
+
+
+def from_interruption(exc: BaseException) -> bool:
+    """Whether ``exc`` is a :class:`StartupInterrupted` or was raised because of one (its ``__cause__`` or
+    ``__context__`` chain holds one): an extension module whose initialisation the signal's exception cut
+    turns it into ``ImportError: initialization failed`` (CI, stop 27: scipy.optimize's HiGHS module under a
+    SIGINT 0.89 s after the start ended the process with a traceback and exit code 1)."""
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        if isinstance(link, StartupInterrupted):
+            return True
+        seen.add(id(link))
+        link = link.__cause__ or link.__context__
+    return False
 
 
 class ShutdownSignals:

@@ -21,7 +21,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from excavator_dynamics.config import ConfigError, read_yaml
 from excavator_dynamics.ros.node import ExcavatorSimNode
 from excavator_dynamics.ros.process import freeze_gc, use_loopback_profile
-from excavator_dynamics.ros.shutdown import ShutdownSignals, StartupInterrupted
+from excavator_dynamics.ros.shutdown import ShutdownSignals, StartupInterrupted, from_interruption
 
 __all__ = ['SHUTDOWN_CHECK_PERIOD_S', 'check_params_files', 'in_params_file', 'main', 'one_line', 'params_files']
 
@@ -110,11 +110,12 @@ def main(args: list[str] | None = None) -> None:
     except (StartupInterrupted, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:   # a bad model, soil or parameter file: it names the field
-        print(f'excavator_sim: {in_params_file(one_line(exc), sys.argv if args is None else args)}',
-              file=sys.stderr)
-        raise SystemExit(2) from None
-    except Exception:   # rclpy's RCLError when a signal shut the context down during start-up
-        if rclpy.ok():
+        if not from_interruption(exc):
+            print(f'excavator_sim: {in_params_file(one_line(exc), sys.argv if args is None else args)}',
+                  file=sys.stderr)
+            raise SystemExit(2) from None
+    except Exception as exc:   # rclpy's RCLError when a signal shut the context down during start-up
+        if rclpy.ok() and not from_interruption(exc):
             raise
     finally:
         signals.started()
