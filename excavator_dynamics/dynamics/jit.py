@@ -13,6 +13,7 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
@@ -83,13 +84,30 @@ def _module_name(path: Path) -> str:
     return '.'.join((_PACKAGE,) + (parts[:-1] if parts[-1] == '__init__' else parts))
 
 
+#: A line that starts an import statement (an import can start nothing else: ruff's E701/E702 rule out
+#: ``if x: import y`` and ``a; import b``), with a parenthesised name list's continuation lines.
+_IMPORT_LINE = re.compile(r'^[ \t]*(?:from[ \t]+[\w.]+[ \t]+import[ \t]*(?:\([^)]*\)|[^\n]*)|import[ \t]+[^\n]*)',
+                          re.MULTILINE)
+
+
+def _import_statements(path: Path) -> list[ast.stmt]:
+    """The import statements of the module at `path`: those lines parsed alone (parsing the whole file, at
+    each process's start, took 0.3 s of the node's start-up); the whole file where one does not parse alone
+    (a backslash continuation, a docstring's line that reads like an import)."""
+    text = path.read_text(encoding='utf-8')
+    try:
+        return [stmt for line in _IMPORT_LINE.findall(text) for stmt in ast.parse(line.strip()).body]
+    except SyntaxError:
+        return list(ast.walk(ast.parse(text, str(path))))  # type: ignore[arg-type]
+
+
 @functools.cache
 def _imports(path: Path) -> frozenset[Path]:
     """The package's sources that the module at `path` imports (statically, relative or absolute)."""
     name = _module_name(path)
     package = name if path.name == '__init__.py' else name.rpartition('.')[0]
     found: set[Path] = set()
-    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+    for node in _import_statements(path):
         if isinstance(node, ast.Import):
             modules = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):

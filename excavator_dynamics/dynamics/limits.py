@@ -6,6 +6,8 @@ ConfigError naming the file and the field.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -33,35 +35,41 @@ def joint_limits(p: ModelParameters) -> FloatArray:
             s, ds, sin_t = k.cylinders(qj, p.anchors_m, p.links_m, p.linkage_branch, p.ell_m, JOINT_AXES)
             return s[c], ds[c], sin_t
 
-        vals = np.array([terms(a) for a in grid])
+        # the grid's points evaluated outward from the initial pose to the first one past each stroke limit
+        # (the whole grid, 3 x 3601 calls, was a fifth of the node's start-up)
+        at = functools.cache(lambda i: terms(float(grid[i])))
         lo, hi = p.stroke_m[c]
-        inside = (vals[:, 0] >= lo) & (vals[:, 0] <= hi) & np.isfinite(vals[:, 0])
+
+        def inside(i: int) -> bool:
+            s = at(i)[0]
+            return bool(np.isfinite(s) and lo <= s <= hi)
+
         i0 = int(np.argmin(np.abs(grid - q_ref[j])))
-        if c == 2 and not np.isfinite(vals[i0, 0]):
+        if c == 2 and not np.isfinite(at(i0)[0]):
             raise ConfigError(f'{where}: cylinders: the bucket four-bar does not close at the initial pose '
                               '(check anchors_m.A7, A8, side_link_m, bucket_link_m)')
-        if not inside[i0]:
+        if not inside(i0):
             raise ConfigError(f'{where}: initial_joint_positions_rad[{j}]: {q_ref[j]} gives a {name} '
                               f'cylinder length {terms(q_ref[j])[0]:.4f} m outside cylinders.stroke_m.'
                               f'{name} {p.stroke_m[c].tolist()}')
         a, b = i0, i0
-        while a > 0 and inside[a - 1]:
+        while a > 0 and inside(a - 1):
             a -= 1
-        while b < len(grid) - 1 and inside[b + 1]:
+        while b < len(grid) - 1 and inside(b + 1):
             b += 1
         if a == 0 or b == len(grid) - 1:
             raise ConfigError(f'{where}: cylinders.stroke_m.{name}: the stroke range does not bound '
                               f'the {JOINT_NAMES[j]} joint within [-pi, pi]')
-        span = slice(max(a - 1, 0), b + 2)
+        vals = np.array([at(i) for i in range(max(a - 1, 0), min(b + 2, len(grid)))])
         if c == 2:
-            links = vals[span, 2]
+            links = vals[:, 2]
             if not np.all(np.isfinite(links)) or np.min(np.abs(links)) < MIN_TRANSMISSION_SINE \
                     or np.ptp(np.sign(links)) != 0:
                 raise ConfigError(f'{where}: cylinders: the bucket four-bar does not close on one branch '
                                   f'with a transmission angle sine >= {MIN_TRANSMISSION_SINE} over the '
                                   'bucket stroke range (check anchors_m.A7, A8, side_link_m, '
                                   'bucket_link_m, linkage_branch)')
-        lever = vals[span, 1]
+        lever = vals[:, 1]
         if np.min(np.abs(lever)) < MIN_LEVER_M or np.ptp(np.sign(lever)) != 0:
             raise ConfigError(f'{where}: cylinders.anchors_m: the {name} cylinder passes a singular '
                               f'position (ds/dq = 0) within its stroke range')
