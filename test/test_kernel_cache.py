@@ -75,6 +75,47 @@ def test_the_stamp_covers_the_import_closure_and_nothing_else() -> None:
     assert not any(name.startswith(('ros/', 'recording/')) for name in simulator)
 
 
+def test_the_import_lines_give_every_import_a_whole_file_parse_gives() -> None:
+    """The stamp reads a module's imports from its import lines alone (a whole-file parse of every module in
+    the closures was 0.3 s of each process's start): for every package module, every import statement of
+    the whole file's syntax tree is among them (more is allowed: a docstring's line that reads like one)."""
+    import ast
+
+    def dumped(nodes) -> set[str]:
+        return {ast.dump(n) for n in nodes if isinstance(n, (ast.Import, ast.ImportFrom))}
+    for path in sorted(jit.PACKAGE_DIR.rglob('*.py')):
+        whole = dumped(ast.walk(ast.parse(path.read_text(encoding='utf-8'))))
+        lines = dumped(jit._import_statements(path))
+        assert whole <= lines, (path, whole - lines)
+    assert any(len(dumped(jit._import_statements(p))) > 5 for p in jit.PACKAGE_DIR.rglob('*.py'))
+
+
+def test_contiguous_hands_the_kernels_c_arrays_whatever_the_caller_passes() -> None:
+    """The model's entries pass their inputs through ``views.contiguous``, so the kernels they call compile
+    for C-contiguous writable arrays only: a strided column, or a read-only array, compiled the 4- and
+    10-coordinate terms a second time before (21 s for ``actuator_accelerations`` on ``y[4:8]``)."""
+    import numba
+
+    from excavator_dynamics.dynamics.views import contiguous
+
+    @numba.njit
+    def inner(b):
+        b[0] += 0.0                       # writable
+        return b.sum()
+
+    @numba.njit
+    def outer(a):
+        return inner(contiguous(a))
+
+    column = np.arange(12.0).reshape(4, 3)[:, 1]
+    read_only = np.arange(4.0)
+    read_only.flags.writeable = False
+    assert numba.typeof(column).layout == 'A' and numba.typeof(read_only).mutable is False
+    for a in (column, np.ascontiguousarray(column), read_only):
+        assert outer(a) == a.sum()
+    assert [str(sig[0]) for sig in inner.signatures] == ['array(float64, 1d, C)']
+
+
 def _flagged(x: float, flag: bool) -> float:
     return x + 1.0 if flag else x - 1.0
 

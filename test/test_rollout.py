@@ -88,3 +88,15 @@ def test_rollout_rejects_bad_inputs(model):
         rollout(model, q0, steps=3, actuators=np.zeros((2, 4)))
     with pytest.raises(ValueError, match='columns'):
         rollout(model, np.zeros(model.dof + 1), steps=3, actuators=np.zeros(4))
+
+
+def test_rollouts_with_and_without_soil_share_one_compiled_kernel():
+    """Without soil the rollout passed writable stand-ins where the soil's arrays are read-only: a second
+    specialisation of the rollout kernel and of every soil kernel it links in (26 s of compiling for
+    docs/sweep.md's example, issue 19). Both now dispatch to the one the Simulator's soil types compile."""
+    from excavator_dynamics.sim.rollout import _rollout_kernel
+    model = load_model()
+    q0 = model.state_from_joints()[None, :]
+    rollout(model, q0, steps=2, controller=PDLaw.example(model))
+    rollout(model, q0, steps=2, controller=PDLaw.example(model), soil=load_soil(model))
+    assert len(_rollout_kernel.signatures) == 1, _rollout_kernel.signatures

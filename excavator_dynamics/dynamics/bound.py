@@ -1,6 +1,7 @@
 """One compiled entry per public model call, each taking the model's bound parameter array (packing.py).
 
 Every entry takes that array, the state and preallocated outputs: one dispatch of a few arrays per call.
+Inputs of any layout; the kernels they call see them C-contiguous (views.contiguous).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from ..conventions import FloatArray
 from . import kernel as k
 from .kernel import njit
 from .packing import KernelArgs, unpack
-from .views import keep_alive, unowned, window
+from .views import contiguous, keep_alive, window
 
 _CACHE = True
 
@@ -47,7 +48,7 @@ def mass_matrix(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     n = _dof(args, q)
     ws = np.empty(k.workspace_size(n))
     m_mat, _, f, jk, ds, _ = k._solve_views(ws, n)
-    q = unowned(q)
+    q = contiguous(q)
     k._terms_into(q, q, p, ws, window(out, 0, (n, n)), f, jk, ds)    # f, jk, ds: scratch
 
 
@@ -58,7 +59,7 @@ def tip_jacobian(p: FloatArray, q: FloatArray, out: FloatArray) -> None:
     n = _dof(args, q)
     ws = np.empty(k.workspace_size(n))
     m_mat, _, f, _, ds, _ = k._solve_views(ws, n)
-    q = unowned(q)
+    q = contiguous(q)
     k._terms_into(q, q, p, ws, m_mat, f, window(out, 0, (3, n)), ds)  # m_mat, f, ds: scratch
 
 
@@ -71,7 +72,7 @@ def inverse_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArr
     _vectors(n, qd, qdd, tip_force)
     ws = np.empty(k.workspace_size(n))
     m_mat, _, f, jk, ds, _ = k._solve_views(ws, n)
-    k._terms_into(unowned(q), unowned(qd), p, ws, m_mat, f, jk, ds)
+    k._terms_into(contiguous(q), contiguous(qd), p, ws, m_mat, f, jk, ds)
     for r in range(n):
         acc = -f[r]
         for c in range(n):
@@ -89,7 +90,7 @@ def forward_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, tau: FloatArr
     _vectors(n, qd, tau, tip_force)
     ws = np.empty(k.workspace_size(n))
     m_mat, chol, f, jk, ds, _ = k._solve_views(ws, n)
-    k._terms_into(unowned(q), unowned(qd), p, ws, m_mat, f, jk, ds)
+    k._terms_into(contiguous(q), contiguous(qd), p, ws, m_mat, f, jk, ds)
     for r in range(n):
         f[r] += tau[r] + jk[0, r] * tip_force[0] + jk[1, r] * tip_force[1] + jk[2, r] * tip_force[2]
     k._cholesky_solve_into(m_mat, f, chol, window(out, 0, (n,)))
@@ -102,7 +103,7 @@ def actuator_accelerations(p: FloatArray, q: FloatArray, qd: FloatArray, actuato
     """qdd from the slew torque and cylinder forces (the integrators' right-hand side) into out (n,)."""
     n = _dof(unpack(p), q)
     _inputs(n, qd, actuators, tip_force, out, out)
-    k._accelerations_into(p, unowned(q), unowned(qd), unowned(actuators), unowned(tip_force),
+    k._accelerations_into(p, contiguous(q), contiguous(qd), contiguous(actuators), contiguous(tip_force),
                           np.empty(k.workspace_size(n)), window(out, 0, (n,)))
 
 
@@ -112,7 +113,7 @@ def rk4(p: FloatArray, q: FloatArray, qd: FloatArray, dt: float, steps: int, act
     """`steps` RK4 steps of dt from (q, qd) into (q_out, qd_out) with the inputs held."""
     n = _dof(unpack(p), q)
     _inputs(n, qd, actuators, tip_force, q_out, qd_out)
-    k._rk4_into(p, unowned(q), unowned(qd), dt, steps, unowned(actuators), unowned(tip_force),
+    k._rk4_into(p, contiguous(q), contiguous(qd), dt, steps, contiguous(actuators), contiguous(tip_force),
                 np.empty(k.workspace_size(n)), window(q_out, 0, (n,)), window(qd_out, 0, (n,)))
 
 
@@ -138,6 +139,6 @@ def bucket_tip(p: FloatArray, q: FloatArray, qd: FloatArray, position: FloatArra
     """K's world position and velocity and the bucket's rotation, into the outputs."""
     args = unpack(p)
     n = _dof(args, q)
-    k._tip_state_into(unowned(q), unowned(qd), args[0], args[4], args[5], args[6], args[7],
+    k._tip_state_into(contiguous(q), contiguous(qd), args[0], args[4], args[5], args[6], args[7],
                       np.empty(k.workspace_size(n)), window(position, 0, (3,)), window(velocity, 0, (3,)),
                       window(rotation, 0, (3, 3)))

@@ -11,6 +11,7 @@ import numpy as np
 from ..conventions import FloatArray
 from .jit import njit
 from .rotations import _c3, _mtv, _mv, bryant_rate_matrix
+from .views import contiguous
 
 RIGID = 0
 WINKLER = 1
@@ -107,6 +108,7 @@ def soil_foundation_forces(q: FloatArray, qd: FloatArray, mode: int, rot0: Float
     gen = np.zeros(q.shape[0])
     if mode == RIGID:
         return gen, 0.0
+    q, qd = contiguous(q), contiguous(qd)
     e_mat, _ = bryant_rate_matrix(q[3:6], qd[3:6])
     energy = _soil_foundation_into(q, qd, mode, rot0, e_mat, contact_pts, contact_k, contact_c, ground_z, grip,
                                    lin_k, lin_c, gen)

@@ -37,7 +37,7 @@ from .rotations import _mtv as _mtv
 from .rotations import _mv as _mv
 from .rotations import _rodrigues_into as _rodrigues_into
 from .rotations import quaternion_xyzw as quaternion_xyzw
-from .views import keep_alive, unowned, window
+from .views import contiguous, keep_alive, unowned, window
 
 _CACHE = True
 
@@ -213,7 +213,7 @@ def kinematics(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c:
     """
     n = q.shape[0]
     ws = np.empty(workspace_size(n))
-    _kinematics_into(unowned(q), unowned(qd), mode, unowned(ell), unowned(ell_c), unowned(axes), ws)
+    _kinematics_into(contiguous(q), contiguous(qd), mode, unowned(ell), unowned(ell_c), unowned(axes), ws)
     o = 165 + 30 * n
     return (ws[0:45].reshape((5, 3, 3)), ws[90:105].reshape((5, 3)), ws[105:120].reshape((5, 3)),
             ws[120:135].reshape((5, 3)), ws[165:165 + 15 * n].reshape((5, 3, n)),

@@ -61,6 +61,21 @@ def _unowned(a):  # type: ignore[no-untyped-def]
     return lambda a: a
 
 
+def contiguous(a: _A) -> _A:
+    """An input array `a` as a C-contiguous one: :func:`unowned` where it is one, else a C-contiguous copy
+    (owned). The kernels an entry calls then compile for C-contiguous, writable arrays only, whatever the
+    caller passes: a strided ``q`` (a column of a trajectory, ``y[4:8]`` of an integrator's state) compiled
+    the 4- and 10-coordinate terms a second time, 21 s (issue 19). For inputs only: a copy's writes are lost."""
+    raise NotImplementedError('contiguous() runs in compiled code only')
+
+
+@overload(contiguous, inline='always')
+def _contiguous(a):  # type: ignore[no-untyped-def]
+    if isinstance(a, types.Array) and a.layout == 'C':
+        return lambda a: carray(_data_at(a, 0), a.shape)
+    return lambda a: np.ascontiguousarray(a)
+
+
 def _window(typingctx: Any, a: Any, offset: Any, shape: Any) -> tuple[Any, Any]:
     """The typing and code of :func:`window`."""
     dims = [shape] if isinstance(shape, types.Integer) else list(shape)

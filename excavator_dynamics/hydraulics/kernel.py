@@ -26,7 +26,7 @@ from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.kernel import njit
 from ..dynamics.packing import unpack
-from ..dynamics.views import keep_alive, unowned, window
+from ..dynamics.views import contiguous, keep_alive, unowned, window
 
 _CACHE = True
 NODES = 10
@@ -432,7 +432,7 @@ def strokes_and_speeds(q: FloatArray, qd: FloatArray, anchors: FloatArray, links
     geo = np.empty(GEO_SIZE)
     x = np.empty(4)
     xd = np.empty(4)
-    _strokes_into(unowned(q), unowned(qd), unowned(anchors), unowned(links), branch, unowned(ell),
+    _strokes_into(contiguous(q), contiguous(qd), unowned(anchors), unowned(links), branch, unowned(ell),
                   unowned(axes), unowned(geo), unowned(x), unowned(xd))
     keep_alive(geo)
     return x, xd

@@ -180,8 +180,10 @@ def rollout(model: ExcavatorModel, q0: FloatArray, qd0: FloatArray | None = None
         heights = soil.terrain.heights
         grids = np.full((n_cases,) + heights.shape, soil.terrain.base_height_m)
         prm, density, centre = soil._prm, float(soil.soil.density_kg_m3), np.asarray(soil.payload_centre_m, float)
-    else:
+    else:     # read-only as the soil's: without soil the kernel compiled a second time (6.7 s, issue 19)
         grids, prm, density, centre = np.zeros((1, 2, 2)), np.zeros(1), 0.0, np.zeros(3)
+        prm.setflags(write=False)
+        centre.setflags(write=False)
     out_q = np.empty((n_cases, steps + 1, n))
     out_qd = np.empty((n_cases, steps + 1, n))
     out_act = np.empty((n_cases, steps, 4))
