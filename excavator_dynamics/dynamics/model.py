@@ -320,6 +320,21 @@ class ExcavatorModel:
         return k.kinematics(np.asarray(q, dtype=float), qd, self._mode, self.params.ell_m, self._com,
                             JOINT_AXES)
 
+    def kinematics_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[Any, ...]:
+        """The recursive kinematics (4)-(7) of every body p = 0..4, as :meth:`point_motions` uses them:
+        ``(R[p] (5, 3, 3), r_o (5, 3), r_c (5, 3), omega (5, 3), jw (5, 3, n), jv (5, 3, n), eps_b (5, 3),
+        acc_b (5, 3))`` (rotations to the world frame, origins, mass centres, angular velocities in the body
+        frame, the partial angular velocities and velocities, the velocity-product parts of the angular and
+        the mass centre's accelerations): views of one new array."""
+        return self._kinematics(q, qd)
+
+    @property
+    def mass_centres_m(self) -> np.ndarray:
+        """(5, 3) each body's mass centre in its frame (l_Ci; row 0, the chassis, is C0: zero), a copy."""
+        com = np.array(self._com, dtype=float)
+        com[0] = 0.0
+        return com
+
     def body_poses(self, q: np.ndarray) -> list[BodyPose]:
         """World pose of each body frame: chassis (at C0), platform (O1), boom (O2), arm (O3), bucket (O4)."""
         rot, r_o = self._kinematics(q)[:2]

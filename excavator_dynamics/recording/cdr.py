@@ -14,7 +14,7 @@ import operator
 import struct
 from collections.abc import Iterator, Mapping, Sequence
 from types import SimpleNamespace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from rosbags.interfaces import Nodetype
@@ -25,7 +25,7 @@ from excavator_dynamics.sim.simulator import SNAPSHOT_NUMBERS
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ['CdrLayout', 'SnapshotEncoder', 'numeric_leaves']
+__all__ = ['CdrLayout', 'SensorEncoder', 'SnapshotEncoder', 'numeric_leaves']
 
 _KINDS = {'float64': 'f8', 'int32': 'i4', 'uint32': 'u4'}
 
@@ -313,3 +313,163 @@ class SnapshotEncoder:
             out.extend((key, bytes(self.ts.serialize_cdr(slow[key], msgtypes[key])))
                        for key in self._keys if key not in self.fast)
         return out
+
+
+def _sensor_variant(sample: Any) -> tuple:
+    """What decides a sensor sample's CDR layout and constant fields (its template): kind, topic, frame, the
+    numbers that stay put (variances, status); the rest is patched in (:func:`_sensor_pieces`)."""
+    kind = type(sample).__name__
+    if kind == 'ImuSample':
+        return kind, sample.key, sample.frame_id, sample.gyro_variance, sample.accel_variance
+    if kind == 'FixSample':
+        known = sample.status >= 0
+        return (kind, sample.key, sample.frame_id, int(sample.status),
+                tuple(np.asarray(sample.variance_enu_m2, dtype=float).tolist()) if known else ())
+    if kind == 'HeadingSample':
+        return kind, sample.key, sample.frame_id, float(sample.variance_rad2)
+    if kind == 'ArraySample':
+        return kind, sample.key, tuple(sample.names), len(sample.values)
+    if kind == 'PressureSample':
+        return kind, sample.key, sample.frame_id, float(sample.variance_pa2)
+    raise TypeError(f'unknown sensor sample {kind}')
+
+
+#: the fields each kind patches into its template, in :func:`_sensor_pieces`' order
+_SENSOR_PATHS = {
+    'ImuSample': ('angular_velocity.x', 'angular_velocity.y', 'angular_velocity.z', 'linear_acceleration.x',
+                  'linear_acceleration.y', 'linear_acceleration.z'),
+    'FixSample': ('latitude', 'longitude', 'altitude'),
+    'HeadingSample': ('orientation.z', 'orientation.w'),
+    'PressureSample': ('fluid_pressure',),
+}
+
+
+def _sensor_pieces(sample: Any) -> tuple[Any, ...]:
+    """The numbers of a sample its template does not hold, as arrays (:data:`_SENSOR_PATHS`' order)."""
+    kind = type(sample).__name__
+    if kind == 'ImuSample':
+        return sample.angular_velocity_rad_s, sample.linear_acceleration_m_s2
+    if kind == 'FixSample':
+        return (np.array([sample.latitude_deg, sample.longitude_deg, sample.altitude_m], dtype=float),)
+    if kind == 'HeadingSample':
+        half = 0.5 * float(sample.yaw_rad)
+        return (np.array([np.sin(half), np.cos(half)]),)
+    if kind == 'ArraySample':
+        return (np.asarray(sample.values, dtype=float).reshape(-1),)
+    return (np.array([sample.pressure_pa], dtype=float),)
+
+
+class _SensorTemplate(NamedTuple):
+    layout: CdrLayout
+    f8: np.ndarray          # the patched float64 slots, in the pieces' order
+    sec: int                # the stamp's int32/uint32 slots
+    nsec: int
+
+
+class _SensorBlock(NamedTuple):
+    """The samples of one release (their variants in order) in one buffer: each fast sample's template at
+    ``spans[i]`` (None: rosbags serializes it), the slots of all their pieces and stamps."""
+
+    buf: bytearray
+    f8: np.ndarray
+    u4: np.ndarray
+    view: memoryview
+    spans: tuple[tuple[int, int] | None, ...]
+    f8_dst: np.ndarray
+    sec_dst: np.ndarray
+    nsec_dst: np.ndarray
+    fast: tuple[int, ...]   # the indices of the samples patched
+
+
+class SensorEncoder:
+    """Sensor samples (excavator_dynamics.sensors) -> their topics' CDR bytes, fast: rosbags serializes the
+    first sample of each kind, topic and constant fields (:func:`~excavator_dynamics.recording.messages.
+    sensor_message`); later ones patch their numbers and stamps into those bytes at the offsets a
+    :class:`CdrLayout` found, the samples released together in one numpy assignment.
+
+    Every template's patched bytes are checked against rosbags' own serialization of its first sample; a
+    sample whose layout cannot be learned or does not match is serialized by rosbags every time. The bytes
+    are rosbags' (canonical CDR, padding zeroed): the same samples give the same bytes. One encoder per
+    thread (it patches buffers of its own in place).
+    """
+
+    MAX_BLOCKS = 64
+
+    def __init__(self, ts: Typestore) -> None:
+        self.ts = ts
+        self._templates: dict[tuple, _SensorTemplate | None] = {}
+        self._blocks: dict[tuple, _SensorBlock] = {}
+
+    def serialize(self, sample: Any) -> bytes:
+        """rosbags' serialization of the sample's message (the slow path, and the reference)."""
+        from excavator_dynamics.recording.messages import SENSOR_MSGTYPES, sensor_message
+        return bytes(self.ts.serialize_cdr(sensor_message(self.ts, sample), SENSOR_MSGTYPES[type(sample).__name__]))
+
+    def _template(self, variant: tuple, sample: Any) -> _SensorTemplate | None:
+        from excavator_dynamics.recording.messages import SENSOR_MSGTYPES, sensor_message
+        kind = variant[0]
+        msgtype = SENSOR_MSGTYPES[kind]
+        try:
+            layout = CdrLayout(self.ts, msgtype, sensor_message(self.ts, sample))
+            n = variant[3] if kind == 'ArraySample' else 0
+            paths = tuple(f'position.{i}' for i in range(n)) if kind == 'ArraySample' else _SENSOR_PATHS[kind]
+            f8 = np.array([layout.f8_index[layout.f8_paths.index(p)] for p in paths], dtype=np.int64)
+            sec = int(layout.int_index[layout.int_paths.index('header.stamp.sec')])
+            nsec = int(layout.int_index[layout.int_paths.index('header.stamp.nanosec')])
+        except (ValueError, KeyError, TypeError):
+            return None
+        entry = _SensorTemplate(layout, f8, sec, nsec)
+        buf = bytearray(layout.template)
+        np.frombuffer(buf, dtype='<f8', count=(layout.length - 4) // 8, offset=4)[f8] = np.concatenate(
+            [np.ravel(p) for p in _sensor_pieces(sample)]) if len(f8) else []
+        sec_v, nsec_v = divmod(int(sample.stamp_ns), NS_PER_S)
+        u4 = np.frombuffer(buf, dtype='<u4', count=(layout.length - 4) // 4, offset=4)
+        u4[sec], u4[nsec] = sec_v, nsec_v
+        return entry if bytes(buf) == self.serialize(sample) else None
+
+    def _block(self, variants: tuple, samples: Sequence[Any]) -> _SensorBlock:
+        big = bytearray()
+        spans: list[tuple[int, int] | None] = []
+        f8_dst, sec_dst, nsec_dst, fast = [], [], [], []
+        for i, (variant, sample) in enumerate(zip(variants, samples, strict=True)):
+            if variant not in self._templates:
+                self._templates[variant] = self._template(variant, sample)
+            entry = self._templates[variant]
+            if entry is None:
+                spans.append(None)
+                continue
+            big.extend(b'\0' * ((4 - len(big)) % 8))       # (start + 4) % 8 == 0: the body 8-byte aligned
+            start = len(big)
+            big.extend(entry.layout.template)
+            spans.append((start, start + entry.layout.length))
+            f8_dst.append((start + 4) // 8 + entry.f8)
+            sec_dst.append((start + 4) // 4 + entry.sec)
+            nsec_dst.append((start + 4) // 4 + entry.nsec)
+            fast.append(i)
+        big.extend(b'\0' * ((-len(big)) % 8))
+        buf = bytearray(big)
+        if len(self._blocks) >= self.MAX_BLOCKS:
+            self._blocks.clear()
+        block = self._blocks[variants] = _SensorBlock(
+            buf, np.frombuffer(buf, dtype='<f8'), np.frombuffer(buf, dtype='<u4'), memoryview(buf), tuple(spans),
+            np.concatenate(f8_dst) if f8_dst else np.zeros(0, dtype=np.int64),
+            np.array(sec_dst, dtype=np.int64), np.array(nsec_dst, dtype=np.int64), tuple(fast))
+        return block
+
+    def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
+        """``[(topic key, CDR bytes)]`` of samples released together, in their order."""
+        if not samples:
+            return []
+        variants = tuple(map(_sensor_variant, samples))
+        block = self._blocks.get(variants)
+        if block is None:
+            block = self._block(variants, samples)
+        fast = [samples[i] for i in block.fast] if len(block.fast) < len(samples) else samples
+        if fast:
+            block.f8[block.f8_dst] = np.concatenate([p for s in fast for p in _sensor_pieces(s)])
+            stamps = [divmod(s.stamp_ns, NS_PER_S) for s in fast]
+            block.u4[block.sec_dst] = [s for s, _ in stamps]
+            block.u4[block.nsec_dst] = [n for _, n in stamps]
+        view = block.view
+        return [(s.key, self.serialize(s) if span is None else bytes(view[span[0]:span[1]]))
+                for s, span in zip(samples, block.spans, strict=True)]

@@ -51,8 +51,13 @@ class RecorderHooks:
         """The soil's terrain surface, (N, 3) points in ``frame_id`` (m)."""
 
     def record_raw(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
-        """One message already in CDR on ``topic`` (a key of topics.py or a name), logged at ``t_ns``: the
-        sensors' messages (docs/sensors.md)."""
+        """One message already in CDR on ``topic`` (a key of topics.py or a name), logged at ``t_ns``
+        (e.g. rclpy's ``serialize_message``, whose padding is not zeroed)."""
+
+    def record_cdr(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        """One message in canonical CDR (rosbags' serialization: its padding zeroed), logged at ``t_ns``: the
+        sensors' messages, the bytes the node published (docs/sensors.md). Here: :meth:`record_raw`'s."""
+        self.record_raw(topic, msgtype, t_ns, data)
 
     def record_value(self, topic: str, t_ns: int, value: float) -> None:
         """One number on a topic (e.g. ``real_time_factor``)."""

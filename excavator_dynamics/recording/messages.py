@@ -19,8 +19,8 @@ from excavator_dynamics.conventions import CHAMBER_NAMES, CYLINDER_NAMES, JOINT_
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ['MessageFactory', 'TfChain', 'deserialize', 'snapshot_messages', 'stamp_ns', 'typestore',
-           'urdf_link_parents']
+__all__ = ['SENSOR_MSGTYPES', 'MessageFactory', 'TfChain', 'deserialize', 'sensor_message', 'snapshot_messages',
+           'stamp_ns', 'typestore', 'urdf_link_parents']
 
 NS_PER_S = 1_000_000_000
 _ZERO36 = np.zeros(36)
@@ -259,3 +259,69 @@ def deserialize(ts: Any, data: bytes | memoryview, msgtype: str) -> Any:
         msgdef = ts.get_msgdef(msgtype)
         func = msgdef.deserialize_cdr_le if bytes(data[1:2]) == b'\x01' else msgdef.deserialize_cdr_be
         return func(memoryview(data)[4:], 0, msgdef.cls, ts)[0]
+
+
+#: sensor_msgs/NavSatStatus.SERVICE_GPS | SERVICE_GALILEO, NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN, _UNKNOWN
+_GNSS_SERVICE, _COVARIANCE_DIAGONAL_KNOWN, _COVARIANCE_UNKNOWN = 1 | 8, 2, 0
+#: the heading's roll and pitch variance (not measured), as msg_conversions.sensors has it
+UNMEASURED_VARIANCE = 1.0e6
+
+#: the message type of each sensor sample kind (excavator_dynamics.sensors, by its class's name)
+SENSOR_MSGTYPES = {'ImuSample': 'sensor_msgs/msg/Imu', 'HeadingSample': 'sensor_msgs/msg/Imu',
+                   'FixSample': 'sensor_msgs/msg/NavSatFix', 'ArraySample': 'sensor_msgs/msg/JointState',
+                   'PressureSample': 'sensor_msgs/msg/FluidPressure'}
+
+
+def sensor_message(ts: Typestore, sample: Any) -> Any:
+    """A sensor sample (excavator_dynamics.sensors: ImuSample, FixSample, HeadingSample, ArraySample,
+    PressureSample; read by their fields) as a rosbags message: the twin of msg_conversions.sensors'
+    rclpy builders, field for field (what :class:`~excavator_dynamics.recording.cdr.SensorEncoder` learns its
+    templates from)."""
+    t = ts.types
+    kind = type(sample).__name__
+    sec, nsec = divmod(int(sample.stamp_ns), NS_PER_S)
+    header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec),
+                                      frame_id=getattr(sample, 'frame_id', ''))
+    vec, quat = t['geometry_msgs/msg/Vector3'], t['geometry_msgs/msg/Quaternion']
+
+    def f8(values: Sequence[float]) -> np.ndarray:
+        return np.array([float(v) for v in values], dtype=np.float64)
+
+    def diag(v: float) -> np.ndarray:
+        return f8([v, 0, 0, 0, v, 0, 0, 0, v])
+
+    unset = f8([-1, 0, 0, 0, 0, 0, 0, 0, 0])
+    if kind == 'ImuSample':
+        w, f = (np.asarray(x, dtype=float).tolist() for x in (sample.angular_velocity_rad_s,
+                                                              sample.linear_acceleration_m_s2))
+        return t['sensor_msgs/msg/Imu'](
+            header=header, orientation=quat(x=0.0, y=0.0, z=0.0, w=0.0), orientation_covariance=unset,
+            angular_velocity=vec(x=w[0], y=w[1], z=w[2]),
+            angular_velocity_covariance=diag(float(sample.gyro_variance)),
+            linear_acceleration=vec(x=f[0], y=f[1], z=f[2]),
+            linear_acceleration_covariance=diag(float(sample.accel_variance)))
+    if kind == 'HeadingSample':
+        half = 0.5 * float(sample.yaw_rad)
+        return t['sensor_msgs/msg/Imu'](
+            header=header, orientation=quat(x=0.0, y=0.0, z=float(np.sin(half)), w=float(np.cos(half))),
+            orientation_covariance=f8([UNMEASURED_VARIANCE, 0, 0, 0, UNMEASURED_VARIANCE, 0, 0, 0,
+                                       float(sample.variance_rad2)]),
+            angular_velocity=vec(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=unset.copy(),
+            linear_acceleration=vec(x=0.0, y=0.0, z=0.0), linear_acceleration_covariance=unset.copy())
+    if kind == 'FixSample':
+        known = sample.status >= 0
+        var = sample.variance_enu_m2
+        return t['sensor_msgs/msg/NavSatFix'](
+            header=header, status=t['sensor_msgs/msg/NavSatStatus'](status=int(sample.status),
+                                                                      service=_GNSS_SERVICE),
+            latitude=float(sample.latitude_deg), longitude=float(sample.longitude_deg),
+            altitude=float(sample.altitude_m),
+            position_covariance=(f8([var[0], 0, 0, 0, var[1], 0, 0, 0, var[2]]) if known else np.zeros(9)),
+            position_covariance_type=_COVARIANCE_DIAGONAL_KNOWN if known else _COVARIANCE_UNKNOWN)
+    if kind == 'ArraySample':
+        return t['sensor_msgs/msg/JointState'](header=header, name=list(sample.names), position=f8(sample.values),
+                                               velocity=np.zeros(0), effort=np.zeros(0))
+    if kind == 'PressureSample':
+        return t['sensor_msgs/msg/FluidPressure'](header=header, fluid_pressure=float(sample.pressure_pa),
+                                                  variance=float(sample.variance_pa2))
+    raise TypeError(f'unknown sensor sample {kind}')

@@ -338,6 +338,11 @@ class Recorder(RecorderHooks):
         same; :meth:`write_raw` keeps the bytes as given."""
         self._put((Item.MSG, self._file.resolve(topic), msgtype, int(t_ns), ('cdr', bytes(data))))
 
+    def record_cdr(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        """The node's hook for messages in canonical CDR (the sensors', from their encoder): written as given
+        (:meth:`write_raw`), not re-encoded."""
+        self.write_raw(topic, msgtype, t_ns, data)
+
     def write_message(self, topic: str, msgtype: str, t_ns: int, msg: Any) -> None:
         """Queue a rosbags message object (serialized in the writer thread)."""
         self._put((Item.MSG, self._file.resolve(topic), msgtype, int(t_ns), msg))

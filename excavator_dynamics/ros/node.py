@@ -544,8 +544,8 @@ class ExcavatorSimNode(Node):
         if self._sampler is not None:
             samples = self._sampler.release(t)
             if samples:
-                def record(key: str, msg: Any) -> None:
-                    recorder.record_raw(key, tp.BY_KEY[key].msgtype, t, serialize_message(msg))
+                def record(key: str, data: bytes) -> None:
+                    recorder.record_cdr(key, tp.BY_KEY[key].msgtype, t, data)
                 self.publication.sensors(samples, None if recorder is None else record)
 
     def _publish_terrain(self) -> None:

@@ -21,10 +21,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 import msg_conversions as mc
-import msg_conversions.sensors as mcs
 from excavator_dynamics.conventions import CHAMBER_NAMES
 from excavator_dynamics.recording import topics as tp
-from excavator_dynamics.recording.cdr import SnapshotEncoder
+from excavator_dynamics.recording.cdr import SensorEncoder, SnapshotEncoder
 from excavator_dynamics.recording.messages import MessageFactory, typestore
 from excavator_dynamics.sim.simulator import Snapshot
 
@@ -98,13 +97,15 @@ class StatePublication:
         self._payload = topic_type('payload_mass')()
         self._depth = topic_type('cutting_depth')()
         self._rtf = topic_type('real_time_factor')()
-        self._sensor_msgs: dict[str, Any] = {}     # the IMUs' messages, filled in place (sensors)
         self._pressures = topic_type('cylinder_pressures')()
         self._pump_p = topic_type('pump_pressure')()
         self._pump_q = topic_type('pump_flow')()
         ts = typestore()
         #: the CDR encoder of the state topics (a recorder takes each snapshot's numbers from it: recording_hooks)
         self.encoder = SnapshotEncoder(ts, MessageFactory(ts, joint_names, cylinder_names), None)
+        #: the sensor topics' CDR encoder (:meth:`sensors`), and each sensor publisher's publish_raw by key
+        self.sensor_encoder = SensorEncoder(ts)
+        self._sensor_raw: dict[str, Callable[[bytes], None]] = {}
         self._msgtypes = {key: tp.BY_KEY[key].msgtype for key in STATE_KEYS}
         #: (index in the encoder's output, the publisher's own publish_raw) per published state topic, in
         #: STATE_KEYS order: set at the first CDR publication. rclpy's ``Publisher.publish`` adds a use guard
@@ -163,15 +164,18 @@ class StatePublication:
         for key in keys:
             topic = tp.BY_KEY[key]
             self.publishers[key] = node.create_publisher(_msg_class(topic.msgtype), topic.name, _qos(topic))
+            self._sensor_raw[key] = self.publishers[key].handle.publish_raw
 
-    def sensors(self, samples: list, sent: Callable[[str, Any], None] | None = None) -> None:
-        """Publish sensor samples (msg_conversions.sensors); ``sent(topic key, message)`` right after each
-        publish (the IMUs' messages are filled in place for the next sample: serialize them there)."""
-        for sample in samples:
-            msg = mcs.sensor_msg(sample, self._sensor_msgs)
-            self.publishers[sample.key].publish(msg)
+    def sensors(self, samples: list, sent: Callable[[str, bytes], None] | None = None) -> None:
+        """Publish sensor samples (released together) as their CDR bytes: patched into templates of rosbags'
+        serialization (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the messages
+        msg_conversions.sensors builds), no message object; ``sent(topic key, CDR bytes)`` right after each
+        publish (a recorder keeps these bytes: no second serialization)."""
+        raw = self._sensor_raw
+        for key, data in self.sensor_encoder.encode(samples):
+            raw[key](data)
             if sent is not None:
-                sent(sample.key, msg)
+                sent(key, data)
 
     def terrain(self, points_m: np.ndarray, t_ns: int) -> None:
         """``~/terrain``: (N, 3) float32 points in the odom frame (REP 103)."""

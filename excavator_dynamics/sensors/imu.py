@@ -16,7 +16,7 @@ import numpy as np
 
 from ..conventions import R_REP_PAPER
 from .config import ImuConfig, ImuMount
-from .noise import TriadErrors
+from .noise import TriadBank, TriadErrors
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -40,8 +40,18 @@ class ImuSample(NamedTuple):
     accel_variance: float
 
 
+def _negative_skew(v: np.ndarray) -> np.ndarray:
+    """The matrix of x -> x cross v (= -[v]x x)."""
+    return np.array([[0.0, v[2], -v[1]], [-v[2], 0.0, v[0]], [v[1], -v[0], 0.0]])
+
+
 class ImuArray:
-    """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements."""
+    """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements.
+
+    A sample time costs one kinematics call and a few numpy operations on the (m, 3) arrays of all the
+    IMUs (:meth:`ideal`), and one :class:`~.noise.TriadBank` call for all their gyroscopes and
+    accelerometers, whatever the number of IMUs.
+    """
 
     def __init__(self, config: ImuConfig, model, seed: np.random.SeedSequence) -> None:
         self.config = config
@@ -52,10 +62,22 @@ class ImuArray:
         self.points = np.array([R_REP_PAPER.T @ m.xyz_m for m in self.mounts]).reshape(-1, 3)
         self.gravity = np.array([0.0, 0.0, -model.params.gravity_m_s2])
         seeds = seed.spawn(len(self.mounts))
-        self.errors = [tuple(TriadErrors(e, config.rate_hz, s, noise=config.noise) for e, s in
-                             zip((config.gyro, config.accel), ss.spawn(2), strict=True))
-                       for ss in seeds]
-        self.keys = tuple(f'imu_{m.body}' for m in self.mounts)
+        errors = [tuple(TriadErrors(e, config.rate_hz, s, noise=config.noise) for e, s in
+                        zip((config.gyro, config.accel), ss.spawn(2), strict=True))
+                  for ss in seeds]
+        m = len(self.mounts)
+        #: the gyroscopes (rows 0..m-1) and the accelerometers (m..2m-1), their errors in one bank
+        self.bank = TriadBank([g for g, _ in errors] + [a for _, a in errors])
+        self.keys = tuple(f'imu_{mo.body}' for mo in self.mounts)
+        self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
+        self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
+        # what ideal() needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
+        # chassis), x -> x cross r as matrices, R_BS^T for the rates and the forces stacked
+        self._r = self.points - model.mass_centres_m[self.bodies]
+        self._cross_r = np.array([_negative_skew(v) for v in self._r]).reshape(-1, 3, 3)
+        r_sb = np.ascontiguousarray(np.transpose(self.r_bs, (0, 2, 1)))
+        self._r_sb2 = np.concatenate((r_sb, r_sb))
+        self._g = float(model.params.gravity_m_s2)
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -66,27 +88,39 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
+    def ideal_stacked(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """(2m, 3): the angular rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame,
+        without errors, from the recursive kinematics as :meth:`ExcavatorModel.point_motions` has them, in
+        the body frame: ``a_S = a_C + eps x r + omega x (omega x r)``, ``f_B = a_S - R_WB^T g_W``."""
+        rot, _, _, omega, jw, jv, eps_b, acc_b = self.model.kinematics_terms(q, qd)
+        b, r = self.bodies, self._r
+        w = omega[b]
+        eps = jw[b] @ qdd + eps_b[b]
+        a = jv[b] @ qdd + acc_b[b]
+        # omega x (omega x r) = omega (omega . r) - r |omega|^2; g_W = (0, 0, -g): -R^T g_W is g times R's last row
+        f = (a + (self._cross_r @ eps[:, :, None])[:, :, 0] + w * (w * r).sum(1)[:, None]
+             - r * (w * w).sum(1)[:, None] + self._g * rot[b, 2, :])
+        return (self._r_sb2 @ np.concatenate((w, f))[:, :, None])[:, :, 0]
+
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        mo = self.model.point_motions(q, qd, qdd, self.bodies, self.points)
-        rate = np.einsum('jba,jb->ja', self.r_bs, mo.angular_velocity_rad_s)
-        f_world = mo.acceleration_m_s2 - self.gravity
-        f_body = np.einsum('jba,jb->ja', mo.rotation, f_world)
-        return rate, np.einsum('jba,jb->ja', self.r_bs, f_body)
+        both = self.ideal_stacked(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                                  np.asarray(qdd, dtype=float))
+        m = len(self.mounts)
+        return both[:m], both[m:]
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[ImuSample]:
-        rate, force = self.ideal(q, qd, qdd)
-        out = []
-        for j, mount in enumerate(self.mounts):
-            gyro, accel = self.errors[j]
-            out.append(ImuSample(self.keys[j], stamp_ns, mount.frame_id, gyro.apply(rate[j]), accel.apply(force[j]),
-                                 gyro.sigma_white ** 2, accel.sigma_white ** 2))
-        return out
+        measured = self.bank.apply(self.ideal_stacked(q, qd, qdd))
+        m = len(self.mounts)
+        gv, av = self.gyro_variance, self.accel_variance
+        return [ImuSample(key, stamp_ns, mount.frame_id, measured[j], measured[m + j], gv, av)
+                for j, (key, mount) in enumerate(zip(self.keys, self.mounts, strict=True))]
 
     def state(self) -> list:
-        return [[g.state(), a.state()] for g, a in self.errors]
+        """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""
+        states = self.bank.state()
+        m = len(self.mounts)
+        return [[states[j], states[m + j]] for j in range(m)]
 
     def set_state(self, state: list) -> None:
-        for (g, a), (gs, as_) in zip(self.errors, state, strict=True):
-            g.set_state(gs)
-            a.set_state(as_)
+        self.bank.set_state([g for g, _ in state] + [a for _, a in state])

@@ -143,3 +143,104 @@ class TransducerErrors:
 
     def set_state(self, state: dict) -> None:
         self._rng.bit_generator.state = state['rng']
+
+
+class TriadBank:
+    """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) applied in one call: the
+    same numbers as each triad's :meth:`TriadErrors.apply` of one sample, bit for bit, at a fraction of the
+    cost (a handful of numpy operations on (m, 3) arrays instead of a dozen per triad).
+
+    The bank takes over the triads' generators and biases (use the bank, not the triads, from then on). Its
+    draws come in blocks of ``block`` samples per generator (a block of draws is the same numbers as that many
+    draws of one sample: ``standard_normal`` keeps no state of its own beside the bit generator's);
+    :meth:`state` gives every generator's state at the samples taken so far, as each triad's
+    :meth:`TriadErrors.state` would (the block re-drawn to there), and :meth:`set_state` restores it.
+    """
+
+    def __init__(self, triads: list[TriadErrors], *, block: int = 100) -> None:
+        self.triads = tuple(triads)
+        self.block = int(block)
+        t = self.triads
+        col = np.array
+        self.noise = col([x.noise for x in t], dtype=bool)[:, None]
+        self.matrix = np.ascontiguousarray([x.matrix for x in t], dtype=float).reshape(-1, 3, 3)
+        self.turn_on = col([x.turn_on for x in t], dtype=float).reshape(-1, 3)
+        self.phi = col([x.phi for x in t], dtype=float)[:, None]
+        self.gm_drive = col([x._gm_drive for x in t], dtype=float)[:, None]
+        self.rw_step = col([x._rw_step for x in t], dtype=float)[:, None]
+        self.sigma_white = col([x.sigma_white for x in t], dtype=float)[:, None]
+        self.high = col([x.errors.range for x in t], dtype=float)[:, None]
+        self.low = -self.high
+        step = col([x.errors.resolution for x in t], dtype=float)[:, None]
+        self.quantised = step[:, 0] > 0
+        self.step = np.where(step > 0, step, 1.0)
+        self.bias_gm = col([x.bias_gm for x in t], dtype=float).reshape(-1, 3)
+        self.bias_rw = col([x.bias_rw for x in t], dtype=float).reshape(-1, 3)
+        # the generators, by kind (Gauss-Markov drive, random walk, white noise), each (m,)
+        self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
+        self._noisy = bool(self.noise.any())
+        self._mixed = not bool(self.noise.all())
+        self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
+        self._used = 0
+        self._block_states: list[list[dict]] = []       # each generator's state when the block was drawn
+
+    def _draw(self) -> None:
+        self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
+        n = self.block
+        draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
+        self._blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
+        self._used = 0
+
+    def apply(self, true: np.ndarray) -> np.ndarray:
+        """The measured (m, 3) values of (m, 3) true values (row i: triad i) at one sample; advances the biases."""
+        x = np.asarray(true, dtype=float)
+        y = x.copy()
+        if self._noisy:
+            y = (self.matrix @ x[:, :, None])[:, :, 0]
+            if self._used == len(self._blocks):
+                self._draw()
+            gm, rw, white = self._blocks[self._used]
+            self._used += 1
+            bias_gm = self.phi * self.bias_gm + gm * self.gm_drive
+            bias_rw = self.bias_rw + rw * self.rw_step
+            noisy = y + self.turn_on + bias_gm + bias_rw + white * self.sigma_white
+            if self._mixed:                      # a triad without noise: its matrix is the identity, no biases
+                noisy = np.where(self.noise, noisy, x)
+                bias_gm = np.where(self.noise, bias_gm, self.bias_gm)
+                bias_rw = np.where(self.noise, bias_rw, self.bias_rw)
+            self.bias_gm, self.bias_rw, y = bias_gm, bias_rw, noisy
+        y = np.minimum(np.maximum(y, self.low), self.high)
+        if self.quantised.any():
+            q = np.round(y / self.step) * self.step
+            y = q if self.quantised.all() else np.where(self.quantised[:, None], q, y)
+        return y
+
+    def _generator_states(self) -> list[list[dict]]:
+        """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
+        if not len(self._blocks):
+            return [[g.bit_generator.state for g in kind] for kind in self._rngs]
+        out = []
+        for kind in self._block_states:
+            states = []
+            for state in kind:
+                bits = np.random.PCG64()
+                bits.state = state
+                np.random.Generator(bits).standard_normal((self._used, 3))
+                states.append(bits.state)
+            out.append(states)
+        return out
+
+    def state(self) -> list[dict]:
+        """Each triad's :meth:`TriadErrors.state` (JSON-able), in the bank's order."""
+        gm, rw, white = self._generator_states()
+        return [{'gm': gm[i], 'rw': rw[i], 'white': white[i], 'bias_gm': self.bias_gm[i].tolist(),
+                 'bias_rw': self.bias_rw[i].tolist()} for i in range(len(self.triads))]
+
+    def set_state(self, states: list[dict]) -> None:
+        for i, s in enumerate(states):
+            for kind, name in zip(self._rngs, ('gm', 'rw', 'white'), strict=True):
+                kind[i].bit_generator.state = s[name]
+        self.bias_gm = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
+        self.bias_rw = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
+        self._blocks = np.zeros((0, 3, len(self.triads), 3))
+        self._used = 0
