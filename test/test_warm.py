@@ -17,9 +17,9 @@ ENV = {**os.environ, 'PYTHONPATH': REPO}
 
 def test_the_jobs_cover_every_configuration_and_refuse_an_unknown_one():
     names = job_names()
-    assert names[:3] == ['terms/rigid', 'terms/deformable', 'control']
-    assert sorted(names[3:]) == sorted(f'{r}/{a}' for r in ('none', 'fee', 'paper') for a in ('force', 'hydraulic'))
-    assert names[3] == 'none/force'                       # the step every other one links in, first
+    assert names[:4] == ['terms/rigid', 'terms/deformable', 'control', 'sensors']
+    assert sorted(names[4:]) == sorted(f'{r}/{a}' for r in ('none', 'fee', 'paper') for a in ('force', 'hydraulic'))
+    assert names[4] == 'none/force'                       # the step every other one links in, first
     with pytest.raises(ValueError, match="unknown job 'sand/force'"):
         run_job('sand/force')
 
@@ -88,6 +88,7 @@ def test_a_job_waits_for_the_jobs_whose_kernels_it_links_in():
     terms = {'terms/rigid', 'terms/deformable'}
     assert _prerequisites('terms/rigid', names) == set()
     assert _prerequisites('control', names) == terms
+    assert _prerequisites('sensors', names) == terms
     assert _prerequisites('none/force', names) == terms
     assert _prerequisites('none/hydraulic', names) == terms | {'none/force'}
     assert _prerequisites('fee/force', names) == terms | {'none/force'}

@@ -320,13 +320,12 @@ class ExcavatorModel:
         return k.kinematics(np.asarray(q, dtype=float), qd, self._mode, self.params.ell_m, self._com,
                             JOINT_AXES)
 
-    def kinematics_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[Any, ...]:
-        """The recursive kinematics (4)-(7) of every body p = 0..4, as :meth:`point_motions` uses them:
-        ``(R[p] (5, 3, 3), r_o (5, 3), r_c (5, 3), omega (5, 3), jw (5, 3, n), jv (5, 3, n), eps_b (5, 3),
-        acc_b (5, 3))`` (rotations to the world frame, origins, mass centres, angular velocities in the body
-        frame, the partial angular velocities and velocities, the velocity-product parts of the angular and
-        the mass centre's accelerations): views of one new array."""
-        return self._kinematics(q, qd)
+    @property
+    def kinematics_arguments(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """What the compiled recursive kinematics (``kernel._kinematics_into``) takes beside q, qd and its
+        workspace: the foundation's mode, the link vectors, the mass centres, the joint axes (what
+        :meth:`point_motions` computes from; a compiled caller of its own, the IMUs' kernel, passes them)."""
+        return self._mode, self.params.ell_m, self._com, JOINT_AXES
 
     @property
     def mass_centres_m(self) -> np.ndarray:

@@ -12,7 +12,8 @@ from __future__ import annotations
 import copy
 import operator
 import struct
-from collections.abc import Iterator, Mapping, Sequence
+import sys
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -315,26 +316,50 @@ class SnapshotEncoder:
         return out
 
 
+def _fix_variant(s: Any) -> tuple:
+    known = s.status >= 0
+    return ('FixSample', s.key, s.frame_id, int(s.status),
+            tuple(np.asarray(s.variance_enu_m2, dtype=float).tolist()) if known else ())
+
+
+def _heading_pieces(s: Any) -> tuple[np.ndarray, ...]:
+    half = 0.5 * float(s.yaw_rad)
+    return (np.array([np.sin(half), np.cos(half)]),)
+
+
+#: by sample kind (excavator_dynamics.sensors, by its class's name): what decides its CDR layout and constant
+#: fields (its template: kind, topic, frame, the numbers that stay put: variances, status), and its numbers
+#: the template does not hold, as arrays in the order of :data:`_SENSOR_PATHS`
+_SENSOR_KINDS: dict[str, tuple[Callable[[Any], tuple], Callable[[Any], tuple]]] = {
+    'ImuSample': (lambda s: ('ImuSample', s.key, s.frame_id, s.gyro_variance, s.accel_variance),
+                  lambda s: (s.angular_velocity_rad_s, s.linear_acceleration_m_s2)),
+    'FixSample': (_fix_variant,
+                  lambda s: (np.array([s.latitude_deg, s.longitude_deg, s.altitude_m], dtype=float),)),
+    'HeadingSample': (lambda s: ('HeadingSample', s.key, s.frame_id, float(s.variance_rad2)), _heading_pieces),
+    'ArraySample': (lambda s: ('ArraySample', s.key, tuple(s.names), len(s.values)),
+                    lambda s: (np.asarray(s.values, dtype=float).reshape(-1),)),
+    'PressureSample': (lambda s: ('PressureSample', s.key, s.frame_id, float(s.variance_pa2)),
+                       lambda s: (np.array([s.pressure_pa], dtype=float),)),
+}
+_VARIANT = {kind: f for kind, (f, _) in _SENSOR_KINDS.items()}
+_PIECES = {kind: f for kind, (_, f) in _SENSOR_KINDS.items()}
+
+
 def _sensor_variant(sample: Any) -> tuple:
-    """What decides a sensor sample's CDR layout and constant fields (its template): kind, topic, frame, the
-    numbers that stay put (variances, status); the rest is patched in (:func:`_sensor_pieces`)."""
-    kind = type(sample).__name__
-    if kind == 'ImuSample':
-        return kind, sample.key, sample.frame_id, sample.gyro_variance, sample.accel_variance
-    if kind == 'FixSample':
-        known = sample.status >= 0
-        return (kind, sample.key, sample.frame_id, int(sample.status),
-                tuple(np.asarray(sample.variance_enu_m2, dtype=float).tolist()) if known else ())
-    if kind == 'HeadingSample':
-        return kind, sample.key, sample.frame_id, float(sample.variance_rad2)
-    if kind == 'ArraySample':
-        return kind, sample.key, tuple(sample.names), len(sample.values)
-    if kind == 'PressureSample':
-        return kind, sample.key, sample.frame_id, float(sample.variance_pa2)
-    raise TypeError(f'unknown sensor sample {kind}')
+    """What decides a sensor sample's template (:data:`_SENSOR_KINDS`)."""
+    try:
+        variant = _VARIANT[type(sample).__name__]
+    except KeyError:
+        raise TypeError(f'unknown sensor sample {type(sample).__name__}') from None
+    return variant(sample)
 
 
-#: the fields each kind patches into its template, in :func:`_sensor_pieces`' order
+def _sensor_pieces(sample: Any) -> tuple[Any, ...]:
+    """The numbers of a sample its template does not hold, as arrays (:data:`_SENSOR_PATHS`' order)."""
+    return _PIECES[type(sample).__name__](sample)
+
+
+#: the fields each kind patches into its template, in its pieces' order (a JointState: its positions)
 _SENSOR_PATHS = {
     'ImuSample': ('angular_velocity.x', 'angular_velocity.y', 'angular_velocity.z', 'linear_acceleration.x',
                   'linear_acceleration.y', 'linear_acceleration.z'),
@@ -342,21 +367,6 @@ _SENSOR_PATHS = {
     'HeadingSample': ('orientation.z', 'orientation.w'),
     'PressureSample': ('fluid_pressure',),
 }
-
-
-def _sensor_pieces(sample: Any) -> tuple[Any, ...]:
-    """The numbers of a sample its template does not hold, as arrays (:data:`_SENSOR_PATHS`' order)."""
-    kind = type(sample).__name__
-    if kind == 'ImuSample':
-        return sample.angular_velocity_rad_s, sample.linear_acceleration_m_s2
-    if kind == 'FixSample':
-        return (np.array([sample.latitude_deg, sample.longitude_deg, sample.altitude_m], dtype=float),)
-    if kind == 'HeadingSample':
-        half = 0.5 * float(sample.yaw_rad)
-        return (np.array([np.sin(half), np.cos(half)]),)
-    if kind == 'ArraySample':
-        return (np.asarray(sample.values, dtype=float).reshape(-1),)
-    return (np.array([sample.pressure_pa], dtype=float),)
 
 
 class _SensorTemplate(NamedTuple):
@@ -372,12 +382,11 @@ class _SensorBlock(NamedTuple):
 
     buf: bytearray
     f8: np.ndarray
-    u4: np.ndarray
+    u4: memoryview          # the buffer as uint32 (the stamps: a few, faster one by one than through numpy)
     view: memoryview
     spans: tuple[tuple[int, int] | None, ...]
     f8_dst: np.ndarray
-    sec_dst: np.ndarray
-    nsec_dst: np.ndarray
+    stamp_dst: tuple[tuple[int, int], ...]     # each patched sample's (sec, nanosec) uint32 slots
     fast: tuple[int, ...]   # the indices of the samples patched
 
 
@@ -409,6 +418,8 @@ class SensorEncoder:
         from excavator_dynamics.recording.messages import SENSOR_MSGTYPES, sensor_message
         kind = variant[0]
         msgtype = SENSOR_MSGTYPES[kind]
+        if sys.byteorder != 'little':       # the stamps are patched through a native uint32 view
+            return None
         try:
             layout = CdrLayout(self.ts, msgtype, sensor_message(self.ts, sample))
             n = variant[3] if kind == 'ArraySample' else 0
@@ -430,7 +441,7 @@ class SensorEncoder:
     def _block(self, variants: tuple, samples: Sequence[Any]) -> _SensorBlock:
         big = bytearray()
         spans: list[tuple[int, int] | None] = []
-        f8_dst, sec_dst, nsec_dst, fast = [], [], [], []
+        f8_dst, stamp_dst, fast = [], [], []
         for i, (variant, sample) in enumerate(zip(variants, samples, strict=True)):
             if variant not in self._templates:
                 self._templates[variant] = self._template(variant, sample)
@@ -443,17 +454,15 @@ class SensorEncoder:
             big.extend(entry.layout.template)
             spans.append((start, start + entry.layout.length))
             f8_dst.append((start + 4) // 8 + entry.f8)
-            sec_dst.append((start + 4) // 4 + entry.sec)
-            nsec_dst.append((start + 4) // 4 + entry.nsec)
+            stamp_dst.append(((start + 4) // 4 + entry.sec, (start + 4) // 4 + entry.nsec))
             fast.append(i)
         big.extend(b'\0' * ((-len(big)) % 8))
         buf = bytearray(big)
         if len(self._blocks) >= self.MAX_BLOCKS:
             self._blocks.clear()
         block = self._blocks[variants] = _SensorBlock(
-            buf, np.frombuffer(buf, dtype='<f8'), np.frombuffer(buf, dtype='<u4'), memoryview(buf), tuple(spans),
-            np.concatenate(f8_dst) if f8_dst else np.zeros(0, dtype=np.int64),
-            np.array(sec_dst, dtype=np.int64), np.array(nsec_dst, dtype=np.int64), tuple(fast))
+            buf, np.frombuffer(buf, dtype='<f8'), memoryview(buf).cast('I'), memoryview(buf), tuple(spans),
+            np.concatenate(f8_dst) if f8_dst else np.zeros(0, dtype=np.int64), tuple(stamp_dst), tuple(fast))
         return block
 
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
@@ -466,10 +475,11 @@ class SensorEncoder:
             block = self._block(variants, samples)
         fast = [samples[i] for i in block.fast] if len(block.fast) < len(samples) else samples
         if fast:
-            block.f8[block.f8_dst] = np.concatenate([p for s in fast for p in _sensor_pieces(s)])
-            stamps = [divmod(s.stamp_ns, NS_PER_S) for s in fast]
-            block.u4[block.sec_dst] = [s for s, _ in stamps]
-            block.u4[block.nsec_dst] = [n for _, n in stamps]
+            pieces = _PIECES
+            block.f8[block.f8_dst] = np.concatenate([p for s in fast for p in pieces[type(s).__name__](s)])
+            u4 = block.u4
+            for s, (sec_at, nsec_at) in zip(fast, block.stamp_dst, strict=True):
+                u4[sec_at], u4[nsec_at] = divmod(s.stamp_ns, NS_PER_S)
         view = block.view
         return [(s.key, self.serialize(s) if span is None else bytes(view[span[0]:span[1]]))
                 for s, span in zip(samples, block.spans, strict=True)]

@@ -16,6 +16,8 @@ import numpy as np
 
 from ..conventions import R_REP_PAPER
 from .config import ImuConfig, ImuMount
+from ..dynamics.kernel import workspace_size
+from .kernel import imu_measure
 from .noise import TriadBank, TriadErrors
 
 
@@ -40,17 +42,12 @@ class ImuSample(NamedTuple):
     accel_variance: float
 
 
-def _negative_skew(v: np.ndarray) -> np.ndarray:
-    """The matrix of x -> x cross v (= -[v]x x)."""
-    return np.array([[0.0, v[2], -v[1]], [-v[2], 0.0, v[0]], [v[1], -v[0], 0.0]])
-
-
 class ImuArray:
     """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements.
 
-    A sample time costs one kinematics call and a few numpy operations on the (m, 3) arrays of all the
-    IMUs (:meth:`ideal`), and one :class:`~.noise.TriadBank` call for all their gyroscopes and
-    accelerometers, whatever the number of IMUs.
+    A sample time costs one kinematics call and one compiled call (:func:`.kernel.imu_measure`) for all the
+    IMUs, their gyroscopes' and accelerometers' errors included (a :class:`~.noise.TriadBank`'s model, its
+    draws and state), whatever the number of IMUs.
     """
 
     def __init__(self, config: ImuConfig, model, seed: np.random.SeedSequence) -> None:
@@ -71,13 +68,13 @@ class ImuArray:
         self.keys = tuple(f'imu_{mo.body}' for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
-        # what ideal() needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
-        # chassis), x -> x cross r as matrices, R_BS^T for the rates and the forces stacked
+        # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
+        # chassis), R_BS^T
         self._r = self.points - model.mass_centres_m[self.bodies]
-        self._cross_r = np.array([_negative_skew(v) for v in self._r]).reshape(-1, 3, 3)
-        r_sb = np.ascontiguousarray(np.transpose(self.r_bs, (0, 2, 1)))
-        self._r_sb2 = np.concatenate((r_sb, r_sb))
+        self._r_sb = np.ascontiguousarray(np.transpose(self.r_bs, (0, 2, 1)))
         self._g = float(model.params.gravity_m_s2)
+        self._kinematics = model.kinematics_arguments
+        self._ws = np.empty(workspace_size(model.dof))
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -88,29 +85,25 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
-    def ideal_stacked(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """(2m, 3): the angular rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame,
-        without errors, from the recursive kinematics as :meth:`ExcavatorModel.point_motions` has them, in
-        the body frame: ``a_S = a_C + eps x r + omega x (omega x r)``, ``f_B = a_S - R_WB^T g_W``."""
-        rot, _, _, omega, jw, jv, eps_b, acc_b = self.model.kinematics_terms(q, qd)
-        b, r = self.bodies, self._r
-        w = omega[b]
-        eps = jw[b] @ qdd + eps_b[b]
-        a = jv[b] @ qdd + acc_b[b]
-        # omega x (omega x r) = omega (omega . r) - r |omega|^2; g_W = (0, 0, -g): -R^T g_W is g times R's last row
-        f = (a + (self._cross_r @ eps[:, :, None])[:, :, 0] + w * (w * r).sum(1)[:, None]
-             - r * (w * w).sum(1)[:, None] + self._g * rot[b, 2, :])
-        return (self._r_sb2 @ np.concatenate((w, f))[:, :, None])[:, :, 0]
+    def _measure(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, errors: bool) -> np.ndarray:
+        """(2m, 3): the rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame, with the
+        errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included)."""
+        out = np.empty((2 * len(self.mounts), 3))
+        bank = self.bank
+        f8 = np.ascontiguousarray
+        imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), *self._kinematics, self._ws,
+                    self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
+                    bank.next_draws() if errors else bank.no_draws, errors, out)
+        return out
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        both = self.ideal_stacked(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                                  np.asarray(qdd, dtype=float))
+        both = self._measure(*(np.asarray(x, dtype=float) for x in (q, qd, qdd)), False)
         m = len(self.mounts)
         return both[:m], both[m:]
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[ImuSample]:
-        measured = self.bank.apply(self.ideal_stacked(q, qd, qdd))
+        measured = self._measure(q, qd, qdd, True)
         m = len(self.mounts)
         gv, av = self.gyro_variance, self.accel_variance
         return [ImuSample(key, stamp_ns, mount.frame_id, measured[j], measured[m + j], gv, av)

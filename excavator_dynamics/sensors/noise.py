@@ -174,15 +174,37 @@ class TriadBank:
         step = col([x.errors.resolution for x in t], dtype=float)[:, None]
         self.quantised = step[:, 0] > 0
         self.step = np.where(step > 0, step, 1.0)
-        self.bias_gm = col([x.bias_gm for x in t], dtype=float).reshape(-1, 3)
-        self.bias_rw = col([x.bias_rw for x in t], dtype=float).reshape(-1, 3)
+        #: (2, m, 3): the Gauss-Markov and the random-walk biases (what the IMU kernel advances in place)
+        self.bias = np.stack([col([x.bias_gm for x in t], dtype=float).reshape(-1, 3),
+                              col([x.bias_rw for x in t], dtype=float).reshape(-1, 3)])
+        #: (m, 10): each triad's constants in the columns of sensors.kernel (TURN_ON ..., NOISE)
+        self.consts = np.concatenate([self.turn_on, self.phi, self.gm_drive, self.rw_step, self.sigma_white,
+                                      self.high, step, self.noise.astype(float)], axis=1)
         # the generators, by kind (Gauss-Markov drive, random walk, white noise), each (m,)
         self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
         self._noisy = bool(self.noise.any())
         self._mixed = not bool(self.noise.all())
         self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
         self._used = 0
+        self.no_draws = np.zeros((3, len(t), 3))
         self._block_states: list[list[dict]] = []       # each generator's state when the block was drawn
+
+    @property
+    def bias_gm(self) -> np.ndarray:
+        return self.bias[0]
+
+    @property
+    def bias_rw(self) -> np.ndarray:
+        return self.bias[1]
+
+    def next_draws(self) -> np.ndarray:
+        """(3, m, 3): the next sample's standard normal draws (drive, walk, white noise), zeros without noise."""
+        if not self._noisy:
+            return self.no_draws
+        if self._used == len(self._blocks):
+            self._draw()
+        self._used += 1
+        return self._blocks[self._used - 1]
 
     def _draw(self) -> None:
         self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
@@ -197,10 +219,7 @@ class TriadBank:
         y = x.copy()
         if self._noisy:
             y = (self.matrix @ x[:, :, None])[:, :, 0]
-            if self._used == len(self._blocks):
-                self._draw()
-            gm, rw, white = self._blocks[self._used]
-            self._used += 1
+            gm, rw, white = self.next_draws()
             bias_gm = self.phi * self.bias_gm + gm * self.gm_drive
             bias_rw = self.bias_rw + rw * self.rw_step
             noisy = y + self.turn_on + bias_gm + bias_rw + white * self.sigma_white
@@ -208,7 +227,7 @@ class TriadBank:
                 noisy = np.where(self.noise, noisy, x)
                 bias_gm = np.where(self.noise, bias_gm, self.bias_gm)
                 bias_rw = np.where(self.noise, bias_rw, self.bias_rw)
-            self.bias_gm, self.bias_rw, y = bias_gm, bias_rw, noisy
+            self.bias[0], self.bias[1], y = bias_gm, bias_rw, noisy
         y = np.minimum(np.maximum(y, self.low), self.high)
         if self.quantised.any():
             q = np.round(y / self.step) * self.step
@@ -240,7 +259,7 @@ class TriadBank:
         for i, s in enumerate(states):
             for kind, name in zip(self._rngs, ('gm', 'rw', 'white'), strict=True):
                 kind[i].bit_generator.state = s[name]
-        self.bias_gm = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
-        self.bias_rw = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
+        self.bias[0] = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
+        self.bias[1] = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
         self._blocks = np.zeros((0, 3, len(self.triads), 3))
         self._used = 0

@@ -9,6 +9,7 @@ suite's whole random state is :meth:`state` (JSON-able) and :meth:`set_state`.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -138,16 +139,20 @@ class SensorSuite:
         if not due:
             return 0
         x = inputs()
-        if not (np.all(np.isfinite(x.q)) and np.all(np.isfinite(x.qd))):
+        if not math.isfinite(float(x.q.sum()) + float(x.qd.sum())):     # a NaN or an infinity: a divergence
             self.dropped_count += 1
             return 0
         n = 0
+        pending = self._pending
+        unordered = False
         for g in due:
+            release = stamp_ns + g.latency_ns
+            unordered = unordered or bool(pending and pending[-1][0] > release)
             for s in g.sample(stamp_ns, x):
-                self._pending.append((stamp_ns + g.latency_ns, s))
+                pending.append((release, s))
                 n += 1
-        if len(due) > 1 or any(g.latency_ns for g in due):
-            self._pending = deque(sorted(self._pending, key=lambda item: item[0]))
+        if unordered:           # a stable sort: samples released at the same time keep their order
+            self._pending = deque(sorted(pending, key=lambda item: item[0]))
         self.sample_count += n
         return n
 

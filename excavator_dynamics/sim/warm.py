@@ -2,7 +2,8 @@
 
 A job is a name from :func:`job_names`: ``terms/<foundation>`` (the model's terms, ``kernel._terms_4`` or
 ``_terms_10``, which every other kernel links in), ``control`` (the example commander's law,
-excavator_controller's two laws and the model calls they make) or ``<resistance>/<actuation>`` (a Simulator's
+excavator_controller's two laws and the model calls they make), ``sensors`` (the IMUs' kernel, ``sensors:
+true``) or ``<resistance>/<actuation>`` (a Simulator's
 step and snapshot with that soil resistance and actuation, and the node's hold law and divergence check on it,
 on both foundations). Only the terms depend on the foundation: every other kernel dispatches on the number of
 coordinates at run time and links both terms, so it compiles once for both. Jobs run in separate processes
@@ -35,13 +36,14 @@ def job_names(resistances: Sequence[str] = SOIL_RESISTANCES, actuations: Sequenc
     """The jobs that compile every kernel of these configurations: the terms of each foundation, the
     control laws, then the steps (in the order of SOIL_RESISTANCES, then of ACTUATIONS)."""
     steps = [f'{r}/{a}' for r in SOIL_RESISTANCES if r in resistances for a in ACTUATIONS if a in actuations]
-    return [f'terms/{f}' for f in foundations] + ['control'] + steps
+    return [f'terms/{f}' for f in foundations] + ['control', 'sensors'] + steps
 
 
 #: ``excavator demo`` (rigid, the paper's resistance, force actuation, the controller) and ``excavator_sim``'s
 #: defaults (config/excavator_sim.yaml: rigid, fee, force): what ``make setup`` compiles. With the 10-DOF
 #: terms too: the forward dynamics dispatches on n at run time, so every step links both terms.
-DEMO = job_names(('fee', 'paper'), ('force',), FOUNDATIONS)
+#: Not the sensors' kernel (``sensors: false`` by default; it compiles in about a second on first use).
+DEMO = [name for name in job_names(('fee', 'paper'), ('force',), FOUNDATIONS) if name != 'sensors']
 
 
 def _prerequisites(name: str, names: Sequence[str]) -> set[str]:
@@ -53,7 +55,7 @@ def _prerequisites(name: str, names: Sequence[str]) -> set[str]:
         return set()
     before = set(names[:list(names).index(name)]) if name in names else set(names)
     terms = {job for job in before if job.startswith('terms/')}
-    if name == 'control':
+    if name in ('control', 'sensors'):
         return terms
     resistance, _, actuation = name.partition('/')
     shared = {f'none/{actuation}', f'{resistance}/force', 'none/force'}
@@ -73,7 +75,8 @@ def run_job(name: str) -> float:
     from .simulator import Simulator
 
     if name not in job_names():
-        raise ValueError(f'warm: unknown job {name!r}: expected terms/FOUNDATION, control or RESISTANCE/ACTUATION '
+        raise ValueError(f'warm: unknown job {name!r}: expected terms/FOUNDATION, control, sensors or '
+                         'RESISTANCE/ACTUATION '
                          f'with foundation one of {FOUNDATIONS}, resistance one of {SOIL_RESISTANCES} and '
                          f'actuation one of {ACTUATIONS}')
     t0 = time.perf_counter()
@@ -89,6 +92,13 @@ def run_job(name: str) -> float:
         model = load_model(foundation=foundation)
         q = model.state_from_joints()
         qd = np.zeros_like(q)
+        if name == 'sensors':                              # the IMUs' kernel and the kinematics it reads
+            from ..sensors import parse_sensors
+            from ..sensors.imu import ImuArray
+            imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
+            imus.sample(0, q, qd, qd)
+            model.body_poses(q)
+            continue
         if name == 'control':
             model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
             model.bucket_tip(q, qd)

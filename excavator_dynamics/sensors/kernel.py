@@ -1,0 +1,91 @@
+"""The IMU array's one compiled call a sample time (:func:`imu_measure`): every IMU's ideal angular rate and
+specific force from the recursive kinematics' terms, then every gyroscope's and accelerometer's errors
+(:class:`~.noise.TriadBank`'s model, the same operations in the same order). numba, compiled by
+``excavator warm``'s ``sensors`` job; no ROS import."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..conventions import FloatArray
+from ..dynamics.jit import njit
+from ..dynamics.kernel import _kinematics_into
+
+#: the columns of :func:`imu_measure`'s ``consts`` (one row a triad)
+TURN_ON, PHI, GM_DRIVE, RW_STEP, SIGMA_WHITE, RANGE, RESOLUTION, NOISE = 0, 3, 4, 5, 6, 7, 8, 9
+CONST_COLUMNS = 10
+
+
+@njit(cache=True)
+def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray,
+                axes: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
+                gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws: FloatArray,
+                errors: bool, out: FloatArray) -> None:
+    """m IMUs' measurements into ``out`` (2m, 3): rows 0..m-1 the angular rates, m..2m-1 the specific forces,
+    each in its sensor frame.
+
+    The recursive kinematics (``q``, ``qd`` and :attr:`ExcavatorModel.kinematics_arguments`: ``mode``, ``ell``,
+    ``ell_c``, ``axes``; into ``ws``, a workspace of ``workspace_size(n)``) as
+    :meth:`ExcavatorModel.point_motions` has them, and ``qdd``; IMU j on body ``bodies[j]`` at ``r[j]`` from
+    the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega (omega . r) - r |omega|^2 +
+    g (R_WB's last row). With ``errors``, each row's triad (``matrix``, ``consts``: :data:`TURN_ON` ...,
+    ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases, advanced in place; ``draws`` (3, 2m, 3):
+    this sample's standard normal draws of the drive, the walk and the white noise): y = M x + turn-on +
+    biases + white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded.
+    """
+    n = qdd.shape[0]
+    _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
+    rot = ws[0:45].reshape((5, 3, 3))
+    omega = ws[120:135].reshape((5, 3))
+    eps_b = ws[135:150].reshape((5, 3))
+    acc_b = ws[150:165].reshape((5, 3))
+    jw = ws[165:165 + 15 * n].reshape((5, 3, n))
+    jv = ws[165 + 15 * n:165 + 30 * n].reshape((5, 3, n))
+    m = bodies.shape[0]
+    n = qdd.shape[0]
+    for j in range(m):
+        b = bodies[j]
+        eps = np.empty(3)
+        f = np.empty(3)
+        for i in range(3):
+            e = 0.0
+            a = 0.0
+            for c in range(n):
+                e += jw[b, i, c] * qdd[c]
+                a += jv[b, i, c] * qdd[c]
+            eps[i] = e + eps_b[b, i]
+            f[i] = a + acc_b[b, i]
+        w0, w1, w2 = omega[b, 0], omega[b, 1], omega[b, 2]
+        r0, r1, r2 = r[j, 0], r[j, 1], r[j, 2]
+        wr = w0 * r0 + w1 * r1 + w2 * r2
+        ww = w0 * w0 + w1 * w1 + w2 * w2
+        f[0] = f[0] + (eps[1] * r2 - eps[2] * r1) + w0 * wr - r0 * ww + gravity * rot[b, 2, 0]
+        f[1] = f[1] + (eps[2] * r0 - eps[0] * r2) + w1 * wr - r1 * ww + gravity * rot[b, 2, 1]
+        f[2] = f[2] + (eps[0] * r1 - eps[1] * r0) + w2 * wr - r2 * ww + gravity * rot[b, 2, 2]
+        for i in range(3):
+            out[j, i] = r_sb[j, i, 0] * w0 + r_sb[j, i, 1] * w1 + r_sb[j, i, 2] * w2
+            out[m + j, i] = r_sb[j, i, 0] * f[0] + r_sb[j, i, 1] * f[1] + r_sb[j, i, 2] * f[2]
+    if not errors:
+        return
+    x = np.empty(3)
+    for k in range(2 * m):
+        for i in range(3):
+            x[i] = out[k, i]
+        noisy = consts[k, NOISE] != 0.0
+        hi = consts[k, RANGE]
+        step = consts[k, RESOLUTION]
+        for i in range(3):
+            y = x[i]
+            if noisy:
+                y = matrix[k, i, 0] * x[0] + matrix[k, i, 1] * x[1] + matrix[k, i, 2] * x[2]
+                gm = consts[k, PHI] * bias[0, k, i] + draws[0, k, i] * consts[k, GM_DRIVE]
+                rw = bias[1, k, i] + draws[1, k, i] * consts[k, RW_STEP]
+                bias[0, k, i] = gm
+                bias[1, k, i] = rw
+                y = y + consts[k, TURN_ON + i] + gm + rw + draws[2, k, i] * consts[k, SIGMA_WHITE]
+            if y > hi:                  # np.clip's: a NaN stays NaN
+                y = hi
+            elif y < -hi:
+                y = -hi
+            if step > 0.0:
+                y = np.rint(y / step) * step
+            out[k, i] = y
