@@ -15,8 +15,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..conventions import R_REP_PAPER
-from .config import ImuConfig, ImuMount
 from ..dynamics.kernel import workspace_size
+from .config import ImuConfig, ImuMount
 from .kernel import imu_measure
 from .noise import TriadBank, TriadErrors
 
