@@ -225,3 +225,68 @@ def test_replay_of_the_hydraulic_transducers(tmp_path):
     assert result.state_deviation <= 1e-12 and result.sensor_samples['sensor_chamber_pressures'] >= 50
     assert {'sensor_chamber_pressures', 'sensor_pump_pressure'} <= set(result.sensor_deviation)
     assert result.sensor_deviation == dict.fromkeys(result.sensor_deviation, 0.0), str(result)
+
+
+def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their_messages(tmp_path):
+    """The node publishes each sensor sample's CDR straight from a template (no message object): the bytes a
+    raw subscriber receives are rosbags' serialization of the message msg_conversions.sensors builds for the
+    same sample (every kind: IMU, fix, heading, chamber pressures, pump pressure; with and without a fix),
+    and the recording holds those bytes, which rosbags reads back."""
+    import threading
+
+    from rclpy.serialization import serialize_message
+
+    import msg_conversions.sensors as mcs
+    from excavator_dynamics.recording import topics as tp
+    from excavator_dynamics.recording.messages import deserialize, typestore
+    from excavator_dynamics.recording.reader import read
+    from excavator_dynamics.ros.publication import topic_qos, topic_type
+    ts = typestore()
+    path = tmp_path / 'raw.mcap'
+    with SimHarness({'sensors': True, 'actuation': 'hydraulic', 'record_path': str(path)}) as h:
+        pub = h.node.publication
+        keys = h.node.sensors.keys
+        assert {'sensor_chamber_pressures', 'sensor_pump_pressure', 'gnss_heading', *IMUS} <= set(keys)
+        received: dict[str, list[bytes]] = {k: [] for k in keys}
+        lock = threading.Lock()
+
+        def on_raw(key):
+            def cb(data):
+                with lock:
+                    received[key].append(bytes(data))
+            return cb
+        for key in keys:
+            qos = topic_qos(key)
+            qos.depth = 1000
+            h.probe.create_subscription(topic_type(key), pub.publishers[key].topic_name, on_raw(key), qos, raw=True)
+        h.wait_for(lambda: all(pub.publishers[k].get_subscription_count() >= 2 for k in keys))
+        released: list = []
+        publish = pub.sensors
+
+        def capture(samples, sent=None):
+            released.extend(samples)
+            publish(samples, sent)
+        pub.sensors = capture
+        h.step(300)
+        h.set_parameters(gnss_fix_status='none')
+        h.step(200)
+        want = {k: sum(s.key == k for s in released) for k in keys}
+        h.wait_for(lambda: all(len(received[k]) == want[k] for k in keys))
+        h.node.stop_recording()
+    assert min(want.values()) >= 3 and sum(type(s).__name__ == 'FixSample' and s.status < 0 for s in released) >= 2
+    for key in keys:
+        msgtype = tp.BY_KEY[key].msgtype
+        samples = [s for s in released if s.key == key]
+        for sample, data in zip(samples, received[key], strict=True):
+            reference = ts.serialize_cdr(deserialize(ts, serialize_message(mcs.sensor_msg(sample)), msgtype), msgtype)
+            assert data == bytes(reference), (key, sample)
+    recorded = {name: t for name, t in read(path).topics.items() if '/sensors/' in name}
+    by_key = {tp.resolve(tp.BY_KEY[k].name, node_name=tp.NODE_NAME, namespace='/'): k for k in keys}
+    assert set(recorded) == set(by_key)
+    for name, t in recorded.items():
+        key = by_key[name]
+        datas = [bytes(d) for d in t.data]
+        assert datas == received[key][-len(datas):] and len(datas) >= want[key] - 2     # as published
+        for data in datas:
+            msg = ts.deserialize_cdr(data, t.msgtype)
+            assert bytes(ts.serialize_cdr(msg, t.msgtype)) == data

@@ -227,3 +227,65 @@ def test_the_example_complementary_filter_tracks_the_joints_over_the_digging_cyc
     _, est, true = example.estimate()
     rms = np.degrees(np.sqrt(np.mean((est - true) ** 2, axis=0)))
     assert np.all(rms < [0.3, 0.3, 1.0]), rms
+
+
+def test_the_imu_arrays_one_call_is_its_triads_one_by_one_and_its_state_theirs():
+    """The IMU array's compiled call (kinematics and errors of every IMU at once, draws in blocks) gives each
+    triad's own errors of the same seed (TriadErrors.apply one sample at a time, within the products'
+    rounding), its state mid-block is the triads' exactly, and a new array of the seed set to it continues
+    bit for bit (a replay)."""
+    import json
+    model = load_model(foundation='deformable')
+    cfg = parse_sensors({}, model=model).imu
+    imus = ImuArray(cfg, model, np.random.SeedSequence(5))
+    seeds = np.random.SeedSequence(5).spawn(len(cfg.mounts))
+    triads = [[TriadErrors(e, cfg.rate_hz, s, noise=cfg.noise) for e, s in zip((cfg.gyro, cfg.accel), ss.spawn(2),
+                                                                               strict=True)] for ss in seeds]
+    q, qd, qdd = _trajectory(model)
+    copy = None
+    for i, t in enumerate(np.arange(250) * 0.01):          # more than the bank's block of draws
+        rate, force = imus.ideal(q(t), qd(t), qdd(t))
+        want = [[g.apply(r), a.apply(f)] for (g, a), r, f in zip(triads, rate, force, strict=True)]
+        samples = imus.sample(0, q(t), qd(t), qdd(t))
+        got = [[s.angular_velocity_rad_s, s.linear_acceleration_m_s2] for s in samples]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        if copy is not None:
+            other = copy.sample(0, q(t), qd(t), qdd(t))
+            assert all(np.array_equal(a.linear_acceleration_m_s2, b.linear_acceleration_m_s2)
+                       and np.array_equal(a.angular_velocity_rad_s, b.angular_velocity_rad_s)
+                       for a, b in zip(samples, other, strict=True))
+        if i == 137:
+            state = imus.state()
+            assert json.dumps(state) == json.dumps([[g.state(), a.state()] for g, a in triads])
+            copy = ImuArray(cfg, model, np.random.SeedSequence(5))       # the constant errors: the seed's
+            copy.set_state(json.loads(json.dumps(state)))
+
+
+def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
+    """SensorEncoder's patched templates are rosbags' serialization of sensor_message: IMUs, fixes with and
+    without a fix, the heading, the transducers' JointState and FluidPressure; released together or alone."""
+    pytest.importorskip('pymap3d')
+    from excavator_dynamics.recording.cdr import SensorEncoder
+    from excavator_dynamics.recording.messages import typestore
+    from excavator_dynamics.sensors.transducers import HydraulicTransducers
+    model = load_model()
+    cfg = parse_sensors({'hydraulic': {'strokes': {'enabled': True}}}, model=model)
+    suite = SensorSuite(cfg, model, physics_rate_hz=1000.0)
+    transducers = HydraulicTransducers(cfg.hydraulic, np.random.SeedSequence(1))
+    encoder = SensorEncoder(typestore())
+    q, qd, qdd = _trajectory(model)
+    n = 0
+    for i, t in enumerate(np.arange(40) * 0.01):
+        if i == 25:
+            suite.set_fix_status('none')
+        stamp = 1_000_000_000 * 7 + i * 10_000_000
+        samples = suite.imus.sample(stamp, q(t), qd(t), qdd(t))
+        if i % 3 == 0:
+            samples += suite.gnss.sample(stamp, q(t))
+        samples += transducers.sample(stamp, np.full((4, 2), 1.0e7 + i), 2.0e7, np.array([2.5, 2.1, 1.7]))
+        blocks = [samples] if i % 2 else [[s] for s in samples]
+        for block in blocks:
+            for s, (key, data) in zip(block, encoder.encode(block), strict=True):
+                assert key == s.key and data == encoder.serialize(s), (key, s)
+                n += 1
+    assert n > 300 and all(v is not None for v in encoder._templates.values())
