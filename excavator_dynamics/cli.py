@@ -64,6 +64,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.flood:
         print(bench.format_flood_bench(bench.bench_flood(args.duration_s, cpu_load=args.cpu_load)))
         return 0
+    if args.node and args.sensors:
+        print(bench.format_sensor_bench(bench.bench_node_sensors(foundation=args.foundation)))
+        return 0
     if args.node:
         print(bench.format_node_bench(bench.bench_node(args.duration_s, foundation=args.foundation)))
         print(bench.format_recording_bench(bench.bench_node_recording(foundation=args.foundation)))
@@ -223,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--rate-hz', type=float, default=1000.0, help='physics rate (default: 1000)')
     p.add_argument('--threads', type=int, default=2, help='rollouts and mujoco.rollout: threads (default: 2)')
     p.add_argument('--node', action='store_true', help='run the node 30 s in real time, then as fast as possible')
+    p.add_argument('--sensors', action='store_true',
+                   help="with --node: only the sensor set's cost (the node without and with sensors: issue 24)")
     p.add_argument('--flood', action='store_true',
                    help='the node under 5,600 malformed commands/s per command topic (--duration-s long)')
     p.add_argument('--cpu-load', type=int, default=0, metavar='N',

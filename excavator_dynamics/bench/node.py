@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -219,18 +219,59 @@ def format_node_bench(result: dict[str, float]) -> str:
             f'second {r["max_rtf_per_cpu"]:.2f} x = {r["max_rtf_per_cpu"] * r["loop_cpu_per_sim_s"]:.2f} x')
 
 
+def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Callable[[bool], None]:
+    """Publishers of the sensor topics on ``node`` (a node without sensors) and a switch: while on, each of
+    its publications also sends the sensor topics' bytes ``datas`` (CDR, by topic key) with bare
+    ``publish_raw`` calls at the default rates: the IMUs' four when the step count passes a multiple of 10
+    (100 Hz at 1 kHz), the GNSS topics' when it passes a multiple of 100 (10 Hz). The floor of publishing the
+    sensors, from the physics thread at the moments the node publishes them, without sampling or encoding."""
+    from ..recording import topics as tp
+    from ..ros.publication import topic_qos, topic_type
+
+    raw = {key: node.create_publisher(topic_type(key), tp.BY_KEY[key].name,  # type: ignore[attr-defined]
+                                      topic_qos(key)).handle.publish_raw for key, _ in datas}
+    imu = [(raw[k], d) for k, d in datas if k.startswith('imu_')]
+    gnss = [(raw[k], d) for k, d in datas if k.startswith('gnss_')]
+    core = node.core  # type: ignore[attr-defined]
+    publish = core._publish
+    last = [core.total_steps]
+    on = [False]
+
+    def publish_with_sensors() -> None:
+        publish()
+        now, before = core.total_steps, last[0]
+        last[0] = now
+        if not on[0]:
+            return
+        if now // 10 != before // 10:
+            for send, data in imu:
+                send(data)
+        if now // 100 != before // 100:
+            for send, data in gnss:
+                send(data)
+    core._publish = publish_with_sensors
+
+    def switch(value: bool) -> None:
+        on[0] = value
+    return switch
+
+
 def bench_node_sensors(slice_s: float = 3.0, *, pairs: int = 3, foundation: str = 'deformable',
                        soil_resistance: str = 'fee', domain_id: int | None = None) -> dict[str, float]:
     """The sensor set's cost on the node (issue 24's measure): CPU of ``excavator_sim`` in real time (1 kHz
     physics, 250 Hz publication, no subscriber, hold fallback) without and with ``sensors: true`` at the
     default rates of config/sensors.yaml (four IMUs, two GNSS antennas and the heading; the transducers only
-    under hydraulic actuation).
+    under hydraulic actuation), and the floor of publishing them: the node without sensors sending the same
+    topics' bytes (430 messages a second) with bare ``publish_raw`` calls from its physics thread
+    (:func:`_bare_sensor_publishes`).
 
     Two nodes in this process (``sensors`` is read at start-up), each in its own context and namespace; one
-    runs while the other is paused, in ``pairs`` ABBA alternations of ``slice_s`` each, so that both see the
-    machine loaded alike. The paused node's idle threads count in both slices alike. Returns
-    ``cpu_share_without``, ``cpu_share_with`` (process CPU / wall over the slices of each),
-    ``overhead_fraction``, ``overhead_median`` (of the pairs'), ``publish_rate_hz_with`` and the settings.
+    runs while the other is paused, in ``pairs`` rounds of the three slices (without, with, the floor; the
+    order reversed every other round) of ``slice_s`` each, so that all see the machine loaded alike. The
+    paused node's idle threads count in every slice alike. Returns ``cpu_share_without``, ``cpu_share_with``,
+    ``cpu_share_floor`` (process CPU / wall over the slices of each), ``overhead_fraction``,
+    ``overhead_median`` (of the rounds'), ``floor_fraction`` (the bare publishes' share over the node's
+    without sensors), ``publish_rate_hz_with`` and the settings.
     """
     from rclpy.parameter import Parameter
 
@@ -244,40 +285,54 @@ def bench_node_sensors(slice_s: float = 3.0, *, pairs: int = 3, foundation: str 
         for node, *_ in nodes.values():
             node.step(1000)                     # warm up (numba, DDS)
             node.pause(True)
+        with_node = nodes[True][0]
+        suite, sim = with_node.sensors, with_node.core.sim
+        inputs = sim.sensor_inputs()
+        samples = [*suite.imus.sample(0, inputs.q, inputs.qd, inputs.qdd), *suite.gnss.sample(0, inputs.q)]
+        floor = _bare_sensor_publishes(nodes[False][0], with_node.publication.sensor_encoder.encode(samples))
+        for node, *_ in nodes.values():
             node.start_physics()
         freeze_gc()
 
-        def measured(sensors: bool) -> tuple[float, float, int]:
-            node = nodes[sensors][0]
+        def measured(kind: str) -> tuple[float, float, int]:
+            node = nodes[kind == 'with'][0]
+            floor(kind == 'floor')
             node.pause(False)
             time.sleep(0.3)
             n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
             time.sleep(slice_s)
             n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
             node.pause(True)
+            floor(False)
             return cpu1 - cpu0, wall1 - wall0, n1 - n0
 
+        kinds = ('without', 'with', 'floor')
         runs = []
-        for i in range(pairs):                  # ABBA: a drift of the machine's speed over the run cancels
-            slices = {on: measured(on) for on in ((False, True) if i % 2 == 0 else (True, False))}
-            runs.append((slices[False], slices[True]))
+        for i in range(pairs):                  # alternating order: a drift of the machine's speed cancels
+            slices = {kind: measured(kind) for kind in (kinds if i % 2 == 0 else kinds[::-1])}
+            runs.append(slices)
     finally:
         for parts in nodes.values():
             _close_node(*parts)
-    share = {on: sum(r[on][0] for r in runs) / sum(r[on][1] for r in runs) for on in (False, True)}
-    return {'cpu_share_without': share[False], 'cpu_share_with': share[True],
-            'overhead_fraction': share[True] / share[False] - 1.0,
-            'overhead_median': float(np.median([(b[0] / b[1]) / (a[0] / a[1]) - 1.0 for a, b in runs])),
-            'publish_rate_hz_with': sum(r[1][2] for r in runs) / sum(r[1][1] for r in runs),
+    share = {kind: sum(r[kind][0] for r in runs) / sum(r[kind][1] for r in runs) for kind in kinds}
+    return {'cpu_share_without': share['without'], 'cpu_share_with': share['with'],
+            'cpu_share_floor': share['floor'],
+            'overhead_fraction': share['with'] / share['without'] - 1.0,
+            'overhead_median': float(np.median([(r['with'][0] / r['with'][1]) / (r['without'][0] / r['without'][1])
+                                                - 1.0 for r in runs])),
+            'floor_fraction': share['floor'] / share['without'] - 1.0,
+            'publish_rate_hz_with': sum(r['with'][2] for r in runs) / sum(r['with'][1] for r in runs),
             'slice_s': slice_s, 'pairs': pairs, 'foundation': foundation, 'soil_resistance': soil_resistance,
             'load_average': _load_average()}
 
 
 def format_sensor_bench(r: Mapping[str, float]) -> str:
-    """One line for :func:`bench_node_sensors`'s result."""
+    """Two lines for :func:`bench_node_sensors`'s result."""
     return (f'sensors on the node ({r["foundation"]} foundation, soil {r["soil_resistance"]}, 1 kHz physics, 250 Hz '
-            f'publication, the default sensor rates, real time; {r["pairs"]} x {r["slice_s"]:g} s without / with, '
-            f'ABBA; load average {r["load_average"]:.2f}): CPU {r["cpu_share_without"]:.3f} -> '
-            f'{r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % (median of the pairs '
+            f'publication, the default sensor rates, real time; {r["pairs"]} x {r["slice_s"]:g} s without / with / '
+            f'floor; load average {r["load_average"]:.2f}): CPU {r["cpu_share_without"]:.3f} -> '
+            f'{r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % (median of the rounds '
             f'{100 * r["overhead_median"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published '
-            f'with them')
+            f'with them\n'
+            f'  the floor: the node without sensors and 430 bare publish_raw calls a second of their bytes '
+            f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} %')

@@ -91,14 +91,15 @@ class ImuArray:
         out = np.empty((2 * len(self.mounts), 3))
         bank = self.bank
         f8 = np.ascontiguousarray
-        imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), *self._kinematics, self._ws,
+        mode, ell, ell_c, axes = self._kinematics
+        imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), mode, ell, ell_c, axes, self._ws,
                     self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
                     bank.next_draws() if errors else bank.no_draws, errors, out)
         return out
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        both = self._measure(*(np.asarray(x, dtype=float) for x in (q, qd, qdd)), False)
+        both = self._measure(q, qd, qdd, False)
         m = len(self.mounts)
         return both[:m], both[m:]
 

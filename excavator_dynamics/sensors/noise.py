@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -187,7 +188,7 @@ class TriadBank:
         self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
         self._used = 0
         self.no_draws = np.zeros((3, len(t), 3))
-        self._block_states: list[list[dict]] = []       # each generator's state when the block was drawn
+        self._block_states: list[list[Any]] = []       # each generator's state when the block was drawn
 
     @property
     def bias_gm(self) -> np.ndarray:
@@ -234,13 +235,13 @@ class TriadBank:
             y = q if self.quantised.all() else np.where(self.quantised[:, None], q, y)
         return y
 
-    def _generator_states(self) -> list[list[dict]]:
+    def _generator_states(self) -> list[list[Any]]:
         """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
         if not len(self._blocks):
             return [[g.bit_generator.state for g in kind] for kind in self._rngs]
-        out = []
+        out: list[list[Any]] = []
         for kind in self._block_states:
-            states = []
+            states: list[Any] = []
             for state in kind:
                 bits = np.random.PCG64()
                 bits.state = state
