@@ -66,6 +66,7 @@ class ImuArray:
         #: the gyroscopes (rows 0..m-1) and the accelerometers (m..2m-1), their errors in one bank
         self.bank = TriadBank([g for g, _ in errors] + [a for _, a in errors])
         self.keys = tuple(f'imu_{mo.body}' for mo in self.mounts)
+        self._frames = tuple(mo.frame_id for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
         # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
@@ -107,8 +108,8 @@ class ImuArray:
         measured = self._measure(q, qd, qdd, True)
         m = len(self.mounts)
         gv, av = self.gyro_variance, self.accel_variance
-        return [ImuSample(key, stamp_ns, mount.frame_id, measured[j], measured[m + j], gv, av)
-                for j, (key, mount) in enumerate(zip(self.keys, self.mounts, strict=True))]
+        return [ImuSample(key, stamp_ns, frame, rate, force, gv, av)
+                for key, frame, rate, force in zip(self.keys, self._frames, measured[:m], measured[m:], strict=True)]
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

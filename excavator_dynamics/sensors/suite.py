@@ -95,7 +95,7 @@ class SensorSuite:
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
         self.needs_accelerations = self.imus is not None
-        self._pending: deque[tuple[int, Any]] = deque()      # (release time ns, sample), in release order
+        self._pending: deque[tuple[int, list]] = deque()     # (release time ns, a group's samples), in release order
         self.sample_count = 0
         self.dropped_count = 0
 
@@ -148,9 +148,9 @@ class SensorSuite:
         for g in due:
             release = stamp_ns + g.latency_ns
             unordered = unordered or bool(pending and pending[-1][0] > release)
-            for s in g.sample(stamp_ns, x):
-                pending.append((release, s))
-                n += 1
+            samples = g.sample(stamp_ns, x)
+            pending.append((release, samples))          # a group's samples leave together
+            n += len(samples)
         if unordered:           # a stable sort: samples released at the same time keep their order
             self._pending = deque(sorted(pending, key=lambda item: item[0]))
         self.sample_count += n
@@ -158,10 +158,14 @@ class SensorSuite:
 
     def release(self, now_ns: int) -> list[Any]:
         """The samples whose latency has passed at ``now_ns``, oldest release first."""
-        out = []
         pending = self._pending
-        while pending and pending[0][0] <= now_ns:
-            out.append(pending.popleft()[1])
+        if not pending or pending[0][0] > now_ns:
+            return []
+        out = pending.popleft()[1]
+        if pending and pending[0][0] <= now_ns:
+            out = list(out)
+            while pending and pending[0][0] <= now_ns:
+                out.extend(pending.popleft()[1])
         return out
 
     def set_fix_status(self, status: str) -> None:
