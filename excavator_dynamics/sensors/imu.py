@@ -1,5 +1,6 @@
 """IMUs fixed on the links: the specific force and the angular rate at the sensor's frame, from the
-model's kinematics (:meth:`ExcavatorModel.point_motions`), through the errors of :mod:`.noise`. No ROS import.
+model's recursive kinematics (those of :meth:`ExcavatorModel.point_motions`), through the errors of
+:mod:`.noise`; all the IMUs of a sample time in one compiled call (:mod:`.kernel`). No ROS import.
 
 The sensor frame S sits on body p at ``xyz_m``, turned by ``rpy_rad``, both in the body's URDF link frame L
 (REP 103). L is the paper's body frame mapped by R_rep_paper (docs/frames.md), so the rotation paper body
@@ -7,6 +8,8 @@ frame <- S is ``R_BS = R_REP_PAPER^T R(rpy)``. What an ideal IMU measures, in S:
 
     angular rate     w_S = R_BS^T w_B                     (w_B: the body's angular velocity, body frame)
     specific force   f_S = R_BS^T R_WB^T (a_W - g_W)      (a_W: the point's acceleration, g_W = (0, 0, -g))
+
+(computed in the body frame: R_WB^T a_W is the point's acceleration a_B of the partial-velocity forms).
 """
 from __future__ import annotations
 

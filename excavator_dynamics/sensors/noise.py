@@ -147,9 +147,11 @@ class TransducerErrors:
 
 
 class TriadBank:
-    """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) applied in one call: the
-    same numbers as each triad's :meth:`TriadErrors.apply` of one sample, bit for bit, at a fraction of the
-    cost (a handful of numpy operations on (m, 3) arrays instead of a dozen per triad).
+    """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) as arrays, for one compiled
+    call of them all a sample (:func:`excavator_dynamics.sensors.kernel.imu_measure`, the same model as
+    :meth:`TriadErrors.apply` of one sample: its draws, its biases; the values equal within the rounding of
+    the matrix product): the constants (:attr:`matrix`, :attr:`consts`), the biases (:attr:`bias`, which the
+    kernel advances in place) and the draws (:meth:`next_draws`).
 
     The bank takes over the triads' generators and biases (use the bank, not the triads, from then on). Its
     draws come in blocks of ``block`` samples per generator (a block of draws is the same numbers as that many
@@ -171,10 +173,7 @@ class TriadBank:
         self.rw_step = col([x._rw_step for x in t], dtype=float)[:, None]
         self.sigma_white = col([x.sigma_white for x in t], dtype=float)[:, None]
         self.high = col([x.errors.range for x in t], dtype=float)[:, None]
-        self.low = -self.high
         step = col([x.errors.resolution for x in t], dtype=float)[:, None]
-        self.quantised = step[:, 0] > 0
-        self.step = np.where(step > 0, step, 1.0)
         #: (2, m, 3): the Gauss-Markov and the random-walk biases (what the IMU kernel advances in place)
         self.bias = np.stack([col([x.bias_gm for x in t], dtype=float).reshape(-1, 3),
                               col([x.bias_rw for x in t], dtype=float).reshape(-1, 3)])
@@ -184,7 +183,6 @@ class TriadBank:
         # the generators, by kind (Gauss-Markov drive, random walk, white noise), each (m,)
         self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
         self._noisy = bool(self.noise.any())
-        self._mixed = not bool(self.noise.all())
         self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
         self._used = 0
         self.no_draws = np.zeros((3, len(t), 3))
@@ -213,27 +211,6 @@ class TriadBank:
         draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
         self._blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
         self._used = 0
-
-    def apply(self, true: np.ndarray) -> np.ndarray:
-        """The measured (m, 3) values of (m, 3) true values (row i: triad i) at one sample; advances the biases."""
-        x = np.asarray(true, dtype=float)
-        y = x.copy()
-        if self._noisy:
-            y = (self.matrix @ x[:, :, None])[:, :, 0]
-            gm, rw, white = self.next_draws()
-            bias_gm = self.phi * self.bias_gm + gm * self.gm_drive
-            bias_rw = self.bias_rw + rw * self.rw_step
-            noisy = y + self.turn_on + bias_gm + bias_rw + white * self.sigma_white
-            if self._mixed:                      # a triad without noise: its matrix is the identity, no biases
-                noisy = np.where(self.noise, noisy, x)
-                bias_gm = np.where(self.noise, bias_gm, self.bias_gm)
-                bias_rw = np.where(self.noise, bias_rw, self.bias_rw)
-            self.bias[0], self.bias[1], y = bias_gm, bias_rw, noisy
-        y = np.minimum(np.maximum(y, self.low), self.high)
-        if self.quantised.any():
-            q = np.round(y / self.step) * self.step
-            y = q if self.quantised.all() else np.where(self.quantised[:, None], q, y)
-        return y
 
     def _generator_states(self) -> list[list[Any]]:
         """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
