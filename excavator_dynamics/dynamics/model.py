@@ -320,6 +320,20 @@ class ExcavatorModel:
         return k.kinematics(np.asarray(q, dtype=float), qd, self._mode, self.params.ell_m, self._com,
                             JOINT_AXES)
 
+    @property
+    def kinematics_arguments(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """What the compiled recursive kinematics (``kernel._kinematics_into``) takes beside q, qd and its
+        workspace: the foundation's mode, the link vectors, the mass centres, the joint axes (what
+        :meth:`point_motions` computes from; a compiled caller of its own, the IMUs' kernel, passes them)."""
+        return self._mode, self.params.ell_m, self._com, JOINT_AXES
+
+    @property
+    def mass_centres_m(self) -> np.ndarray:
+        """(5, 3) each body's mass centre in its frame (l_Ci; row 0, the chassis, is C0: zero), a copy."""
+        com = np.array(self._com, dtype=float)
+        com[0] = 0.0
+        return com
+
     def body_poses(self, q: np.ndarray) -> list[BodyPose]:
         """World pose of each body frame: chassis (at C0), platform (O1), boom (O2), arm (O3), bucket (O4)."""
         rot, r_o = self._kinematics(q)[:2]

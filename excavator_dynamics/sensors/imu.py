@@ -1,5 +1,6 @@
 """IMUs fixed on the links: the specific force and the angular rate at the sensor's frame, from the
-model's kinematics (:meth:`ExcavatorModel.point_motions`), through the errors of :mod:`.noise`. No ROS import.
+model's recursive kinematics (those of :meth:`ExcavatorModel.point_motions`), through the errors of
+:mod:`.noise`; all the IMUs of a sample time in one compiled call (:mod:`.kernel`). No ROS import.
 
 The sensor frame S sits on body p at ``xyz_m``, turned by ``rpy_rad``, both in the body's URDF link frame L
 (REP 103). L is the paper's body frame mapped by R_rep_paper (docs/frames.md), so the rotation paper body
@@ -7,6 +8,8 @@ frame <- S is ``R_BS = R_REP_PAPER^T R(rpy)``. What an ideal IMU measures, in S:
 
     angular rate     w_S = R_BS^T w_B                     (w_B: the body's angular velocity, body frame)
     specific force   f_S = R_BS^T R_WB^T (a_W - g_W)      (a_W: the point's acceleration, g_W = (0, 0, -g))
+
+(computed in the body frame: R_WB^T a_W is the point's acceleration a_B of the partial-velocity forms).
 """
 from __future__ import annotations
 
@@ -15,8 +18,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..conventions import R_REP_PAPER
+from ..dynamics.kernel import workspace_size
 from .config import ImuConfig, ImuMount
-from .noise import TriadErrors
+from .kernel import imu_measure
+from .noise import TriadBank, TriadErrors
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -41,7 +46,12 @@ class ImuSample(NamedTuple):
 
 
 class ImuArray:
-    """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements."""
+    """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements.
+
+    A sample time costs one kinematics call and one compiled call (:func:`.kernel.imu_measure`) for all the
+    IMUs, their gyroscopes' and accelerometers' errors included (a :class:`~.noise.TriadBank`'s model, its
+    draws and state), whatever the number of IMUs.
+    """
 
     def __init__(self, config: ImuConfig, model, seed: np.random.SeedSequence) -> None:
         self.config = config
@@ -52,10 +62,23 @@ class ImuArray:
         self.points = np.array([R_REP_PAPER.T @ m.xyz_m for m in self.mounts]).reshape(-1, 3)
         self.gravity = np.array([0.0, 0.0, -model.params.gravity_m_s2])
         seeds = seed.spawn(len(self.mounts))
-        self.errors = [tuple(TriadErrors(e, config.rate_hz, s, noise=config.noise) for e, s in
-                             zip((config.gyro, config.accel), ss.spawn(2), strict=True))
-                       for ss in seeds]
-        self.keys = tuple(f'imu_{m.body}' for m in self.mounts)
+        errors = [tuple(TriadErrors(e, config.rate_hz, s, noise=config.noise) for e, s in
+                        zip((config.gyro, config.accel), ss.spawn(2), strict=True))
+                  for ss in seeds]
+        m = len(self.mounts)
+        #: the gyroscopes (rows 0..m-1) and the accelerometers (m..2m-1), their errors in one bank
+        self.bank = TriadBank([g for g, _ in errors] + [a for _, a in errors])
+        self.keys = tuple(f'imu_{mo.body}' for mo in self.mounts)
+        self._frames = tuple(mo.frame_id for mo in self.mounts)
+        self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
+        self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
+        # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
+        # chassis), R_BS^T
+        self._r = self.points - model.mass_centres_m[self.bodies]
+        self._r_sb = np.ascontiguousarray(np.transpose(self.r_bs, (0, 2, 1)))
+        self._g = float(model.params.gravity_m_s2)
+        self._kinematics = model.kinematics_arguments
+        self._ws = np.empty(workspace_size(model.dof))
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -66,27 +89,36 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
-    def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        mo = self.model.point_motions(q, qd, qdd, self.bodies, self.points)
-        rate = np.einsum('jba,jb->ja', self.r_bs, mo.angular_velocity_rad_s)
-        f_world = mo.acceleration_m_s2 - self.gravity
-        f_body = np.einsum('jba,jb->ja', mo.rotation, f_world)
-        return rate, np.einsum('jba,jb->ja', self.r_bs, f_body)
-
-    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[ImuSample]:
-        rate, force = self.ideal(q, qd, qdd)
-        out = []
-        for j, mount in enumerate(self.mounts):
-            gyro, accel = self.errors[j]
-            out.append(ImuSample(self.keys[j], stamp_ns, mount.frame_id, gyro.apply(rate[j]), accel.apply(force[j]),
-                                 gyro.sigma_white ** 2, accel.sigma_white ** 2))
+    def _measure(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, errors: bool) -> np.ndarray:
+        """(2m, 3): the rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame, with the
+        errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included)."""
+        out = np.empty((2 * len(self.mounts), 3))
+        bank = self.bank
+        f8 = np.ascontiguousarray
+        mode, ell, ell_c, axes = self._kinematics
+        imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), mode, ell, ell_c, axes, self._ws,
+                    self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
+                    bank.next_draws() if errors else bank.no_draws, errors, out)
         return out
 
+    def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
+        both = self._measure(q, qd, qdd, False)
+        m = len(self.mounts)
+        return both[:m], both[m:]
+
+    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[ImuSample]:
+        measured = self._measure(q, qd, qdd, True)
+        m = len(self.mounts)
+        gv, av = self.gyro_variance, self.accel_variance
+        return [ImuSample(key, stamp_ns, frame, rate, force, gv, av)
+                for key, frame, rate, force in zip(self.keys, self._frames, measured[:m], measured[m:], strict=True)]
+
     def state(self) -> list:
-        return [[g.state(), a.state()] for g, a in self.errors]
+        """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""
+        states = self.bank.state()
+        m = len(self.mounts)
+        return [[states[j], states[m + j]] for j in range(m)]
 
     def set_state(self, state: list) -> None:
-        for (g, a), (gs, as_) in zip(self.errors, state, strict=True):
-            g.set_state(gs)
-            a.set_state(as_)
+        self.bank.set_state([g for g, _ in state] + [a for _, a in state])

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -143,3 +144,100 @@ class TransducerErrors:
 
     def set_state(self, state: dict) -> None:
         self._rng.bit_generator.state = state['rng']
+
+
+class TriadBank:
+    """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) as arrays, for one compiled
+    call of them all a sample (:func:`excavator_dynamics.sensors.kernel.imu_measure`, the same model as
+    :meth:`TriadErrors.apply` of one sample: its draws, its biases; the values equal within the rounding of
+    the matrix product): the constants (:attr:`matrix`, :attr:`consts`), the biases (:attr:`bias`, which the
+    kernel advances in place) and the draws (:meth:`next_draws`).
+
+    The bank takes over the triads' generators and biases (use the bank, not the triads, from then on). Its
+    draws come in blocks of ``block`` samples per generator (a block of draws is the same numbers as that many
+    draws of one sample: ``standard_normal`` keeps no state of its own beside the bit generator's);
+    :meth:`state` gives every generator's state at the samples taken so far, as each triad's
+    :meth:`TriadErrors.state` would (the block re-drawn to there), and :meth:`set_state` restores it.
+    """
+
+    def __init__(self, triads: list[TriadErrors], *, block: int = 100) -> None:
+        self.triads = tuple(triads)
+        self.block = int(block)
+        t = self.triads
+        col = np.array
+        self.noise = col([x.noise for x in t], dtype=bool)[:, None]
+        self.matrix = np.ascontiguousarray([x.matrix for x in t], dtype=float).reshape(-1, 3, 3)
+        self.turn_on = col([x.turn_on for x in t], dtype=float).reshape(-1, 3)
+        self.phi = col([x.phi for x in t], dtype=float)[:, None]
+        self.gm_drive = col([x._gm_drive for x in t], dtype=float)[:, None]
+        self.rw_step = col([x._rw_step for x in t], dtype=float)[:, None]
+        self.sigma_white = col([x.sigma_white for x in t], dtype=float)[:, None]
+        self.high = col([x.errors.range for x in t], dtype=float)[:, None]
+        step = col([x.errors.resolution for x in t], dtype=float)[:, None]
+        #: (2, m, 3): the Gauss-Markov and the random-walk biases (what the IMU kernel advances in place)
+        self.bias = np.stack([col([x.bias_gm for x in t], dtype=float).reshape(-1, 3),
+                              col([x.bias_rw for x in t], dtype=float).reshape(-1, 3)])
+        #: (m, 10): each triad's constants in the columns of sensors.kernel (TURN_ON ..., NOISE)
+        self.consts = np.concatenate([self.turn_on, self.phi, self.gm_drive, self.rw_step, self.sigma_white,
+                                      self.high, step, self.noise.astype(float)], axis=1)
+        # the generators, by kind (Gauss-Markov drive, random walk, white noise), each (m,)
+        self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
+        self._noisy = bool(self.noise.any())
+        self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
+        self._used = 0
+        self.no_draws = np.zeros((3, len(t), 3))
+        self._block_states: list[list[Any]] = []       # each generator's state when the block was drawn
+
+    @property
+    def bias_gm(self) -> np.ndarray:
+        return self.bias[0]
+
+    @property
+    def bias_rw(self) -> np.ndarray:
+        return self.bias[1]
+
+    def next_draws(self) -> np.ndarray:
+        """(3, m, 3): the next sample's standard normal draws (drive, walk, white noise), zeros without noise."""
+        if not self._noisy:
+            return self.no_draws
+        if self._used == len(self._blocks):
+            self._draw()
+        self._used += 1
+        return self._blocks[self._used - 1]
+
+    def _draw(self) -> None:
+        self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
+        n = self.block
+        draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
+        self._blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
+        self._used = 0
+
+    def _generator_states(self) -> list[list[Any]]:
+        """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
+        if not len(self._blocks):
+            return [[g.bit_generator.state for g in kind] for kind in self._rngs]
+        out: list[list[Any]] = []
+        for kind in self._block_states:
+            states: list[Any] = []
+            for state in kind:
+                bits = np.random.PCG64()
+                bits.state = state
+                np.random.Generator(bits).standard_normal((self._used, 3))
+                states.append(bits.state)
+            out.append(states)
+        return out
+
+    def state(self) -> list[dict]:
+        """Each triad's :meth:`TriadErrors.state` (JSON-able), in the bank's order."""
+        gm, rw, white = self._generator_states()
+        return [{'gm': gm[i], 'rw': rw[i], 'white': white[i], 'bias_gm': self.bias_gm[i].tolist(),
+                 'bias_rw': self.bias_rw[i].tolist()} for i in range(len(self.triads))]
+
+    def set_state(self, states: list[dict]) -> None:
+        for i, s in enumerate(states):
+            for kind, name in zip(self._rngs, ('gm', 'rw', 'white'), strict=True):
+                kind[i].bit_generator.state = s[name]
+        self.bias[0] = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
+        self.bias[1] = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
+        self._blocks = np.zeros((0, 3, len(self.triads), 3))
+        self._used = 0

@@ -9,6 +9,7 @@ suite's whole random state is :meth:`state` (JSON-able) and :meth:`set_state`.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -94,7 +95,7 @@ class SensorSuite:
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
         self.needs_accelerations = self.imus is not None
-        self._pending: deque[tuple[int, Any]] = deque()      # (release time ns, sample), in release order
+        self._pending: deque[tuple[int, list]] = deque()     # (release time ns, a group's samples), in release order
         self.sample_count = 0
         self.dropped_count = 0
 
@@ -138,25 +139,33 @@ class SensorSuite:
         if not due:
             return 0
         x = inputs()
-        if not (np.all(np.isfinite(x.q)) and np.all(np.isfinite(x.qd))):
+        if not math.isfinite(float(x.q.sum()) + float(x.qd.sum())):     # a NaN or an infinity: a divergence
             self.dropped_count += 1
             return 0
         n = 0
+        pending = self._pending
+        unordered = False
         for g in due:
-            for s in g.sample(stamp_ns, x):
-                self._pending.append((stamp_ns + g.latency_ns, s))
-                n += 1
-        if len(due) > 1 or any(g.latency_ns for g in due):
-            self._pending = deque(sorted(self._pending, key=lambda item: item[0]))
+            release = stamp_ns + g.latency_ns
+            unordered = unordered or bool(pending and pending[-1][0] > release)
+            samples = g.sample(stamp_ns, x)
+            pending.append((release, samples))          # a group's samples leave together
+            n += len(samples)
+        if unordered:           # a stable sort: samples released at the same time keep their order
+            self._pending = deque(sorted(pending, key=lambda item: item[0]))
         self.sample_count += n
         return n
 
     def release(self, now_ns: int) -> list[Any]:
         """The samples whose latency has passed at ``now_ns``, oldest release first."""
-        out = []
         pending = self._pending
-        while pending and pending[0][0] <= now_ns:
-            out.append(pending.popleft()[1])
+        if not pending or pending[0][0] > now_ns:
+            return []
+        out = pending.popleft()[1]
+        if pending and pending[0][0] <= now_ns:
+            out = list(out)
+            while pending and pending[0][0] <= now_ns:
+                out.extend(pending.popleft()[1])
         return out
 
     def set_fix_status(self, status: str) -> None:
