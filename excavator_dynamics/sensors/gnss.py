@@ -1,6 +1,5 @@
 """GNSS on the cab: the two antennas' positions as latitude, longitude and height (WGS84) from a local datum
-(pymap3d's WGS84 and its closed-form ``ecef2geodetic``: :meth:`GnssReceiver.geodetic`), RTK-class noise by
-fix status, and the dual-antenna heading. No ROS import.
+through pymap3d (``enu2geodetic``), RTK-class noise by fix status, and the dual-antenna heading. No ROS import.
 
 The datum is odom's origin (the paper's O); odom's x axis points ``odom_yaw_deg`` counter-clockwise from
 east, z up: ENU = Rz(odom_yaw) odom. The heading is the platform's x axis's yaw in ENU (counter-clockwise
@@ -66,14 +65,6 @@ class GnssReceiver:
         self.baseline_m = float(np.hypot(base[0], base[1]))
         (self._rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
         self.fix_status = fix_status
-        # ENU -> ECEF at the datum, once (pymap3d's geodetic2ecef and enu2uvw): ecef = origin + R enu
-        d = config
-        self._ecef_origin = np.array(self.pm.geodetic2ecef(d.latitude_deg, d.longitude_deg, d.altitude_m),
-                                     dtype=float)
-        self._ecef_from_enu = np.array([self.pm.enu2uvw(*e, d.latitude_deg, d.longitude_deg)
-                                        for e in np.eye(3)], dtype=float).T
-        wgs84 = self.pm.Ellipsoid.from_name('wgs84')
-        self._ellipsoid = (float(wgs84.semimajor_axis), float(wgs84.semiminor_axis))
 
     def set_fix_status(self, status: str) -> None:
         if status not in STATUS_CODE:
@@ -98,37 +89,16 @@ class GnssReceiver:
         sigma = np.array([h, h, v])
         noise = self._rng.standard_normal((2, 3)) * sigma if d.noise else np.zeros((2, 3))
         measured = enu + noise
-        ecef = measured @ self._ecef_from_enu.T + self._ecef_origin
-        geodetic = [self.geodetic(*p) for p in ecef.tolist()]
-        variance = sigma ** 2
-        out: list = [FixSample(k, stamp_ns, f, STATUS_CODE[status], *geodetic[i], variance)
+        lat, lon, alt = self.pm.enu2geodetic(measured[:, 0], measured[:, 1], measured[:, 2], d.latitude_deg,
+                                             d.longitude_deg, d.altitude_m)
+        out: list = [FixSample(k, stamp_ns, f, STATUS_CODE[status], float(lat[i]), float(lon[i]), float(alt[i]),
+                               sigma ** 2)
                      for i, (k, f) in enumerate(zip(self.keys, self.frames, strict=True))]
         b = measured[1] - measured[0]
         yaw = math.atan2(b[1], b[0]) - self.baseline_yaw
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
         out.append(HeadingSample('gnss_heading', stamp_ns, self.frames[0], yaw, 2.0 * h * h / self.baseline_m ** 2))
         return out
-
-    def geodetic(self, x: float, y: float, z: float) -> tuple[float, float, float]:
-        """ECEF (m) -> WGS84 latitude, longitude (deg) and height (m): pymap3d's ``ecef2geodetic`` (You 2000,
-        closed form, its eqs. 4 and 13), on Python floats (a tenth of its cost on arrays); pymap3d's own on its
-        singular points (on the axis, at the centre)."""
-        a, b = self._ellipsoid
-        e2 = a * a - b * b
-        e = math.sqrt(e2)
-        q = x * x + y * y + z * z - e2
-        u = math.sqrt(0.5 * q + 0.5 * math.hypot(q, 2.0 * e * z))
-        hxy = math.hypot(x, y)
-        if u < 1.0 or hxy < 1.0:
-            lat, lon, alt = self.pm.ecef2geodetic(x, y, z)
-            return float(lat), float(lon), float(alt)
-        hue = math.hypot(u, e)
-        beta = math.atan(hue / u * z / hxy)
-        beta += ((b * u - a * hue + e2) * math.sin(beta)) / (a * hue / math.cos(beta) - e2 * math.cos(beta))
-        alt = math.hypot(z - b * math.sin(beta), hxy - a * math.cos(beta))
-        if (x * x + y * y) / (a * a) + z * z / (b * b) < 1.0:
-            alt = -alt
-        return math.degrees(math.atan(a / b * math.tan(beta))), math.degrees(math.atan2(y, x)), alt
 
     def state(self) -> dict:
         return {'rng': self._rng.bit_generator.state, 'fix_status': self.fix_status}
