@@ -41,7 +41,6 @@ def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: 
     jw = ws[165:165 + 15 * n].reshape((5, 3, n))
     jv = ws[165 + 15 * n:165 + 30 * n].reshape((5, 3, n))
     m = bodies.shape[0]
-    n = qdd.shape[0]
     for j in range(m):
         b = bodies[j]
         eps = np.empty(3)
