@@ -60,7 +60,6 @@ class ImuArray:
         self.bodies = np.array([m.body_index for m in self.mounts], dtype=np.int64)
         self.r_bs = np.array([R_REP_PAPER.T @ rpy_matrix(m.rpy_rad) for m in self.mounts]).reshape(-1, 3, 3)
         self.points = np.array([R_REP_PAPER.T @ m.xyz_m for m in self.mounts]).reshape(-1, 3)
-        self.gravity = np.array([0.0, 0.0, -model.params.gravity_m_s2])
         seeds = seed.spawn(len(self.mounts))
         errors = [tuple(TriadErrors(e, config.rate_hz, s, noise=config.noise) for e, s in
                         zip((config.gyro, config.accel), ss.spawn(2), strict=True))
