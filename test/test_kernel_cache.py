@@ -134,3 +134,30 @@ def test_constants_passed_by_compiled_code_compile_one_specialisation() -> None:
         caller = make(types.FunctionType(_calls_with_constants.__code__, {'_flagged': callee}))
         assert caller(2.0) == 3.0 + 1.0 + 3.0
         assert len(callee.signatures) == specialisations, (make, callee.signatures)
+
+
+def test_no_kernel_assigns_an_array_to_a_slice_and_assign_copies_it() -> None:
+    """``a[i:j] = b`` of an array b in compiled code makes numba compile its shape-error message (3 s in each
+    process that compiles one, measured 24 Dec): the package's kernels copy with ``views.assign`` instead. A
+    scalar filling a slice (``f[:] = 0.0``) compiles no message and is allowed."""
+    import ast
+
+    from excavator_dynamics.dynamics.views import assign
+
+    found = []
+    for path in sorted(jit.PACKAGE_DIR.rglob('*.py')):
+        for fn in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if not (isinstance(fn, ast.FunctionDef) and any('njit' in ast.unparse(d) for d in fn.decorator_list)):
+                continue
+            for node in ast.walk(fn):
+                if not isinstance(node, ast.Assign) or isinstance(node.value, ast.Constant):
+                    continue
+                for sub in (s for t in node.targets for s in ast.walk(t) if isinstance(s, ast.Subscript)):
+                    index = sub.slice.elts if isinstance(sub.slice, ast.Tuple) else [sub.slice]
+                    if any(isinstance(i, ast.Slice) for i in index):
+                        found.append(f'{path.name}:{node.lineno}: {ast.unparse(node)}')
+    assert not found, found
+    out = np.zeros((3, 4))
+    assign(out[1], np.arange(4.0))                 # a row of a C array
+    assign(out[:, 2], np.array([7.0, 8.0, 9.0]))   # a strided column
+    np.testing.assert_array_equal(out, [[0, 0, 7, 0], [0, 1, 8, 3], [0, 0, 9, 0]])

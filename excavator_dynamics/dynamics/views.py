@@ -11,7 +11,8 @@ it, so a function that takes views of a local array names it once more after its
 (:func:`keep_alive`), or passes the array itself on.
 
 :func:`window` and :func:`keep_alive` are intrinsics: numba generates their code in place, with no function
-of their own to compile or inline at each of their many call sites (issue 19).
+of their own to compile or inline at each of their many call sites (issue 19). :func:`assign` copies one
+array into another where ``dst[...] = src`` would compile numba's shape check.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from numba.extending import intrinsic, overload
 from numba.np.arrayobj import populate_array
 
 from ..conventions import FloatArray
+from .jit import njit
 
 _A = TypeVar('_A', bound=np.ndarray[Any, Any])
 
@@ -94,6 +96,15 @@ def _window(typingctx: Any, a: Any, offset: Any, shape: Any) -> tuple[Any, Any]:
         populate_array(out, data=data, shape=extents, strides=strides, itemsize=itemsize, meminfo=None)
         return out._getvalue()
     return sig, codegen
+
+
+@njit(cache=True)
+def assign(dst: FloatArray, src: FloatArray) -> None:
+    """``dst[:] = src`` for 1-D arrays of one length, element by element. numba's slice assignment of an array
+    checks the shapes and formats its error message in compiled code: 3 s of compile in every process that
+    compiles one (measured, 24 Dec, issue 19); a wrong length here is the caller's bug, as in any kernel loop."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
 
 
 #: The elements offset, offset + 1, ... of the C-contiguous a, as an unowned C-contiguous array of `shape` (an

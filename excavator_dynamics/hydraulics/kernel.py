@@ -26,7 +26,7 @@ from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.kernel import njit
 from ..dynamics.packing import unpack
-from ..dynamics.views import contiguous, keep_alive, unowned, window
+from ..dynamics.views import assign, contiguous, keep_alive, unowned, window
 
 _CACHE = True
 NODES = 10
@@ -384,7 +384,7 @@ def pressure_step(dt: float, substeps: int, state: FloatArray, x: FloatArray, xd
             if mode1 != mode and step > h * MIN_FRACTION:
                 step *= 0.5
                 continue
-            p[:] = trial
+            assign(p, trial)
             left -= step
             mode = mode1
             if left > 0.0:                               # the rest of h starts from here

@@ -19,6 +19,7 @@ import numpy as np
 from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.packing import unpack
+from ..dynamics.views import assign
 from ..hydraulics import function_levers, spool_for_area
 from .paper import REFERENCE
 from .reference import JointReference, evaluate_reference
@@ -114,8 +115,8 @@ def feedforward_pd_state_kernel(q: FloatArray, qd: FloatArray, q_ref: FloatArray
     n = q.shape[0]
     j0 = n - 4
     qf, qdf = np.zeros(n), np.zeros(n)
-    qf[j0:] = q_ref
-    qdf[j0:] = qd_ref
+    assign(qf[j0:], q_ref)
+    assign(qdf[j0:], qd_ref)
     m_mat, f, jk, _ = k.dynamics_terms(qf, qdf, p)
     args = unpack(p)
     # anchors, links, the branch (a float, as Python passes it: one compile), ell, axes

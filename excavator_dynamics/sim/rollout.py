@@ -26,7 +26,7 @@ from ..conventions import FloatArray
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel
 from ..dynamics.packing import KernelArgs, unpack
-from ..dynamics.views import keep_alive
+from ..dynamics.views import assign, keep_alive
 from ..soil.coupling import _coupled_steps_kernel
 from ..soil.payload import _NSTATE, _S_PAYLOAD
 from ..soil.resistance import _force_kernel
@@ -96,9 +96,9 @@ def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, step
             k.add_point_mass(mass, com, inertia, 4, base_mass, base_com, base_inertia, 0.0, payload_centre)
             p, v, r = k.tip_state(q, qd, args[0], args[4], com, args[6], args[7])
             _force_kernel(p, v, r, grid, prm, 0.0, state[_S_PAYLOAD], tip)
-        out_q[i, 0] = q
-        out_qd[i, 0] = qd
-        out_tip[i, 0] = tip
+        assign(out_q[i, 0], q)
+        assign(out_qd[i, 0], qd)
+        assign(out_tip[i, 0], tip)
         out_payload[i, 0] = 0.0
         ci = i if commands.shape[0] > 1 else 0
         ki = i if kp.shape[0] > 1 else 0
@@ -107,7 +107,7 @@ def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, step
                 feedforward_pd_kernel(t * dt_s, q, qd, ref_coefficients, ref_duration_s, kp[ki], kd[ki], no_force,
                                       act, bound)        # the controller's model: the payload unseen
             elif not law:
-                act[:] = commands[ci, t if commands.shape[1] > 1 else 0]
+                assign(act, commands[ci, t if commands.shape[1] > 1 else 0])
             if soil_on:
                 q, qd, payload_model = _coupled_steps_kernel(q, qd, dt_s, 1, t, act, tip, grid, prm, state, out,
                                                              case_bound, density, payload_centre, base,
@@ -115,10 +115,10 @@ def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, step
                 out_payload[i, t + 1] = state[_S_PAYLOAD] * density
             else:
                 q, qd = k.rk4_steps(case_bound, q, qd, dt_s, 1, act, tip)
-            out_q[i, t + 1] = q
-            out_qd[i, t + 1] = qd
-            out_act[i, t] = act
-            out_tip[i, t + 1] = tip
+            assign(out_q[i, t + 1], q)
+            assign(out_qd[i, t + 1], qd)
+            assign(out_act[i, t], act)
+            assign(out_tip[i, t + 1], tip)
         keep_alive(case_bound)
 
 

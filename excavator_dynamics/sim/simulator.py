@@ -91,13 +91,13 @@ SNAPSHOT_NUMBERS: tuple[tuple[str, int], ...] = OUTPUT_FIELDS + (('cutting_depth
 _R_REP = np.ascontiguousarray(R_REP_PAPER)       # a constant of the compiled code below
 
 
-@k.njit(cache=True, inline='always')
+@k.njit(cache=True)
 def _rep(out: FloatArray, at: int, x0: float, x1: float, x2: float) -> None:
     """R_REP_PAPER (x0, x1, x2) into out[at:at + 3]."""
     out[at], out[at + 1], out[at + 2] = k._mv(_R_REP, x0, x1, x2)
 
 
-@k.njit(cache=True, inline='always')
+@k.njit(cache=True)
 def _rep_quaternion(out: FloatArray, at: int, rot: FloatArray, scratch: FloatArray) -> None:
     """The REP 103 quaternion (x, y, z, w) of the paper-frame rotation rot, R_REP rot R_REP^T, into out."""
     for i in range(3):

@@ -37,7 +37,7 @@ REDO_SLIDING = 0.1
 STAGE_SIZE = 66
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _solve3_into(a: FloatArray, b: FloatArray, x: FloatArray) -> float:
     """x = a⁻¹ b for a 3 x 3 a by its adjugate; returns det(a) (x untouched when it is 0)."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
