@@ -281,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only excavator demo's kernels and excavator_sim's defaults (what make setup compiles)")
     p.add_argument('--workers', type=int, default=2, help='processes compiling at once (default: 2)')
     p.set_defaults(func=cmd_warm)
-    from .recording.bag import add_subcommands
+    from .recording.bag_cli import add_subcommands
     add_subcommands(sub)
     return parser
 

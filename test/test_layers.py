@@ -314,3 +314,14 @@ def test_every_layer_package_names_its_public_api_and_each_name_resolves(package
     assert module.__all__, package
     missing = [name for name in module.__all__ if getattr(module, name, None) is None]
     assert not missing, f'{package}: {missing}'
+
+
+def test_the_command_line_parses_without_importing_the_model():
+    """Building ``excavator``'s parser (``--help``, an argument error) imports neither numba, scipy nor rclpy:
+    it imported the bag tools, and the model with them, 1.2 s of every call (issue 19)."""
+    import subprocess
+    import sys
+    code = ('import sys; from excavator_dynamics.cli import build_parser; build_parser(); '
+            'print(sorted(m for m in ("numba", "scipy", "rclpy") if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == '[]', out.stdout
