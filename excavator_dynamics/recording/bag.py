@@ -7,14 +7,8 @@ The pieces live in :mod:`~excavator_dynamics.recording.reader` (MCAP and CDR to 
 :mod:`excavator_dynamics.recording.recorder` writes (and any ros2 MCAP file with the same topics); a file
 whose writer was killed is read up to its last complete chunk, and :func:`recover` finishes it.
 
-CLI (:mod:`~excavator_dynamics.recording.bag_cli`)::
-
-    excavator bag info FILE
-    excavator bag export FILE --csv DIR
-    excavator bag plot FILE -o out.png
-    excavator bag replay FILE
-    excavator bag recover FILE -o fixed.mcap
-    excavator simulate --scenario NAME --out run.mcap
+On the command line: ``excavator bag info|export|plot|replay|recover`` and ``excavator simulate``
+(:mod:`~excavator_dynamics.recording.bag_cli`).
 """
 from __future__ import annotations
 
