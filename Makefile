@@ -24,7 +24,7 @@ $(STAMP): setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[$(ROS_EXTRA),test,plot,view,colcon,dask,sensors]'
-	$(BIN)/excavator warm --demo    # numba's first compile of the demo's and the default node's kernels, on two processes (45 s or less), so they start in seconds
+	$(BIN)/excavator warm --demo    # numba's first compile of the demo's and the default node's kernels, on two processes (37–57 s on 24 Dec), so they start in seconds
 	touch $@
 
 demo: $(STAMP)
