@@ -32,8 +32,9 @@ setup(
         'jazzy': [f'ros-jazzy-{name}' for name in ROS_PACKAGES],
         'view': ['foxglove-sdk>=0.30'],
         'colcon': ['colcon-common-extensions'],
-        'test': ['pytest', 'pin', 'mujoco', 'catkin_pkg', 'websockets', 'protobuf', 'ruff>=0.6', 'allantools>=2019.9',
-                 'mypy>=2.4', 'types-PyYAML'],
+        # pytest-xdist: `make test` runs the suite on two processes (PYTEST_WORKERS)
+        'test': ['pytest', 'pytest-xdist', 'pin', 'mujoco', 'catkin_pkg', 'websockets', 'protobuf', 'ruff>=0.6',
+                 'allantools>=2019.9', 'mypy>=2.4', 'types-PyYAML'],
         # the node's `sensors: true` GNSS receiver (docs/sensors.md): geodetic coordinates from the local datum
         'sensors': ['pymap3d>=3'],
         'plot': ['matplotlib'],

@@ -2,7 +2,8 @@
 
 Domain ids come from $EXCAVATOR_TEST_DOMAINS (``lo-hi``, default 20-39), one per test (the ``ros_domain_id``
 fixture, which the harness also draws from), starting at an offset from the process id so that two runs at
-once rarely meet. The harness (excavator_dynamics.testing) forces the same environment itself.
+once rarely meet; under pytest-xdist (``-n N``) each worker draws from its own share of the range, so the
+workers never meet. The harness (excavator_dynamics.testing) forces the same environment itself.
 """
 from __future__ import annotations
 
@@ -20,7 +21,14 @@ os.environ['ROS_LOCALHOST_ONLY'] = '1'
 _profile = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'fastdds_loopback.xml')
 os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = _profile     # Fast DDS 2 (Jazzy): the node moves it over
 os.environ.setdefault('EXCAVATOR_TEST_DOMAINS', '20-39')
-_lo = int(os.environ['EXCAVATOR_TEST_DOMAINS'].split('-')[0])
+_lo, _hi = (int(v) for v in os.environ['EXCAVATOR_TEST_DOMAINS'].split('-'))
+if 'PYTEST_XDIST_WORKER' in os.environ:      # pytest -n N: worker gw<i> takes the i-th of N equal shares
+    _i, _count = int(os.environ['PYTEST_XDIST_WORKER'][2:]), int(os.environ['PYTEST_XDIST_WORKER_COUNT'])
+    _share = (_hi - _lo + 1) // _count
+    if _share < 1:
+        raise RuntimeError(f'EXCAVATOR_TEST_DOMAINS={_lo}-{_hi}: fewer domains than the {_count} pytest workers')
+    _lo, _hi = _lo + _i * _share, _lo + (_i + 1) * _share - 1
+    os.environ['EXCAVATOR_TEST_DOMAINS'] = f'{_lo}-{_hi}'
 os.environ['ROS_DOMAIN_ID'] = str(_lo)
 
 import pytest  # noqa: E402
