@@ -25,8 +25,7 @@ setup: $(STAMP)
 $(STAMP): setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	# --no-compile: no .pyc for every installed file; Python writes those of what it imports (33 s, not 56 s)
-	$(BIN)/pip install --quiet --no-compile -e '.[$(ROS_EXTRA),test,plot,view,colcon,dask,sensors]'
+	$(BIN)/pip install --quiet -e '.[$(ROS_EXTRA),test,plot,view,colcon,dask,sensors]'
 	$(BIN)/excavator warm --demo    # numba's first compile of the demo's and the default node's kernels, on two processes (37–57 s on 24 Dec), so they start in seconds
 	touch $@
 
