@@ -83,12 +83,6 @@ class TriadErrors:
     def apply(self, true: np.ndarray) -> np.ndarray:
         """The measured values of (3,) or (n, 3) true values at consecutive samples; advances the biases."""
         x = np.asarray(true, dtype=float)
-        if x.shape == (3,) and self.noise:          # the node's case, one sample a call: the same draws, less overhead
-            self.bias_gm = self.phi * self.bias_gm + self._gm_rng.standard_normal(3) * self._gm_drive
-            self.bias_rw = self.bias_rw + self._rw_rng.standard_normal(3) * self._rw_step
-            y1 = (self.matrix @ x + self.turn_on + self.bias_gm + self.bias_rw
-                  + self._white_rng.standard_normal(3) * self.sigma_white)
-            return quantise(np.clip(y1, -self.errors.range, self.errors.range), self.errors.resolution)
         single = x.ndim == 1
         x = x.reshape(-1, 3)
         if self.noise:
