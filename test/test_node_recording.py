@@ -185,14 +185,16 @@ def test_the_commander_against_a_sim_at_its_defaults_says_how_to_start_the_sim(t
     """Issue 22: ``excavator_sim`` then ``excavator_commander`` (the two-process path) failed with a 0.56 rad
     error and 519 of 701 commands saturated: the cycle starts at the paper's pose with its digging force,
     the node's defaults differ. Now the commander resets the sim to the cycle's start pose itself, and for a
-    sim without the paper's digging force says in one line how to start it, exit 2. Two processes in real
-    time: the verdict's bound has a margin (0.05 rad, a tenth of the failure's error; the loop reached 0.011
-    rad beside two test suites, 1.8e-3 idle), the demo holds the README's 5e-3."""
+    sim without the paper's digging force says in one line how to start it, exit 2. Two processes, the sim
+    at a quarter of real time, so that the commander has four times the wall time for each sample: at real
+    time the loop reached 0.011 rad beside two test suites and 0.129 rad (532 of 750 samples) in the suite's
+    two workers beside a CPU-bound process (25 Dec); the verdict's bound has a margin too (0.05 rad, a tenth
+    of the failure's error; 1.8e-3 idle), the demo holds the README's 5e-3."""
     bin_dir = Path(sys.executable).parent
     for params, expected in (((), 2), (('-p', 'soil_resistance:=paper'), 0)):
         run = tmp_path / f'rc{expected}'
         run.mkdir()
-        sim = _start_sim(run, *params)
+        sim = _start_sim(run, '-p', 'real_time_factor:=0.25', *params)
         try:
             wait_until(lambda: _recording(run, sim, 1), timeout_s=120.0, what='excavator_sim up')
             out = subprocess.run([str(bin_dir / 'excavator_commander'), '--ros-args', '-p', 'bound_rad:=0.05'],
