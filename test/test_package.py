@@ -153,3 +153,27 @@ def test_every_package_the_launch_file_starts_is_an_exec_depend():
     launched = set(re.findall(r"package='([^']+)'", (ROOT / 'launch' / 'excavator_sim.launch.py').read_text()))
     declared = {d.name for d in catkin_pkg.parse_package(str(ROOT / 'package.xml')).exec_depends}
     assert launched and launched - {PACKAGE} <= declared, launched - declared
+
+
+def test_the_suites_two_workers_draw_ros_domains_from_disjoint_halves(tmp_path):
+    """``make test`` runs pytest-xdist's two workers; conftest.py gives each its own half of
+    $EXCAVATOR_TEST_DOMAINS, so two tests running at once never share a ROS domain."""
+    shutil.copy(Path(__file__).with_name('conftest.py'), tmp_path / 'conftest.py')
+    seen = tmp_path / 'seen'
+    (tmp_path / 'test_probe.py').write_text(
+        'import os\n' + ''.join(
+            f'def test_{i}(ros_domain_id):\n'
+            f'    with open({str(seen)!r}, "a") as f:\n'
+            '        f.write(f"{os.environ[\'PYTEST_XDIST_WORKER\']} {os.environ[\'EXCAVATOR_TEST_DOMAINS\']} '
+            '{ros_domain_id}\\n")\n' for i in range(8)))
+    env = {**os.environ, 'EXCAVATOR_TEST_DOMAINS': '60-69'}
+    out = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-n', '2', '-p', 'no:cacheprovider', str(tmp_path)],
+                         capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    rows = [line.split() for line in seen.read_text().splitlines()]
+    assert len(rows) == 8
+    shares = {worker: share for worker, share, _ in rows}
+    assert shares == {'gw0': '60-64', 'gw1': '65-69'}, rows
+    for _, share, domain in rows:
+        lo, hi = (int(v) for v in share.split('-'))
+        assert lo <= int(domain) <= hi, rows
