@@ -166,7 +166,8 @@ def test_the_suites_two_workers_draw_ros_domains_from_disjoint_halves(tmp_path):
             f'    with open({str(seen)!r}, "a") as f:\n'
             '        f.write(f"{os.environ[\'PYTEST_XDIST_WORKER\']} {os.environ[\'EXCAVATOR_TEST_DOMAINS\']} '
             '{ros_domain_id}\\n")\n' for i in range(8)))
-    env = {**os.environ, 'EXCAVATOR_TEST_DOMAINS': '60-69'}
+    env = {k: v for k, v in os.environ.items() if not k.startswith('PYTEST_XDIST_')}   # this worker's own
+    env['EXCAVATOR_TEST_DOMAINS'] = '60-69'
     out = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-n', '2', '-p', 'no:cacheprovider', str(tmp_path)],
                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
