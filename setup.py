@@ -34,9 +34,11 @@ setup(
         'colcon': ['colcon-common-extensions'],
         # pytest-xdist: `make test` runs the suite on two processes (PYTEST_WORKERS)
         'test': ['pytest', 'pytest-xdist', 'pin', 'mujoco', 'catkin_pkg', 'websockets', 'protobuf', 'ruff>=0.6',
-                 'allantools>=2019.9', 'mypy>=2.4', 'types-PyYAML'],
+                 'allantools>=2019.9', 'mypy>=2.4', 'types-PyYAML',
+                 'pymap3d>=3'],     # pymap3d: an independent check of the GNSS geodesy (test_sensors.py)
         # the node's `sensors: true` GNSS receiver (docs/sensors.md): geodetic coordinates from the local datum
-        'sensors': ['pymap3d>=3'],
+        # (PROJ's topocentric conversion; pyproj 3.1+: thread-safe transformers)
+        'sensors': ['pyproj>=3.1'],
         'plot': ['matplotlib'],
         # `excavator sweep --engine dask`: the cases as tasks of a Dask cluster (a LocalCluster by default)
         'dask': ['dask[distributed]>=2024.1'],

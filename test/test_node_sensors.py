@@ -10,7 +10,7 @@ import pytest
 from excavator_dynamics import bag, cli
 from excavator_dynamics.testing import SimHarness
 
-pytest.importorskip('pymap3d')
+pytest.importorskip('pyproj')
 IMUS = ('imu_platform', 'imu_boom', 'imu_arm', 'imu_bucket')
 
 

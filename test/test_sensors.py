@@ -1,6 +1,6 @@
 """The sensor models (excavator_dynamics.sensors, docs/sensors.md): ideal IMUs equal finite differences of
-their frames' poses, the noise's Allan deviation matches its figures, GNSS maps back through pymap3d, the
-configuration names a bad field, the same seed gives the same values."""
+their frames' poses, the noise's Allan deviation matches its figures, GNSS maps back through PROJ's inverse
+and pymap3d, the configuration names a bad field, the same seed gives the same values."""
 from __future__ import annotations
 
 import numpy as np
@@ -120,22 +120,37 @@ def test_saturation_and_resolution():
     np.testing.assert_array_equal(triad.apply(np.array([3.0, -0.3, 0.8])), [2.0, -0.5, 1.0])
 
 
-def test_gnss_positions_map_back_through_pymap3d_to_the_antennas():
-    pymap3d = pytest.importorskip('pymap3d')
+def test_gnss_positions_map_back_through_the_librarys_inverse_and_pymap3d_to_the_antennas():
+    from pyproj.enums import TransformDirection
+    pytest.importorskip('pyproj')
+    pymap3d = pytest.importorskip('pymap3d')      # an independent implementation of the geodesy
+    from excavator_dynamics.sensors.gnss import enu_to_geodetic
     model = load_model()
     cfg = parse_sensors({'gnss': {'noise': False, 'datum': {'odom_yaw_deg': 30.0}}}, model=model)
     suite = SensorSuite(cfg, model, physics_rate_hz=1000.0)
     gnss = suite.gnss
+    d = cfg.gnss
+    to_geodetic = enu_to_geodetic(d.latitude_deg, d.longitude_deg, d.altitude_m)
     q, _, _ = _trajectory(model)
     for t in (0.0, 1.0, 2.5):
         fixes = gnss.sample(0, q(t))
         enu = gnss.antenna_enu(q(t))
-        d = cfg.gnss
         for i, fix in enumerate(fixes[:2]):
+            back = to_geodetic.transform(fix.longitude_deg, fix.latitude_deg, fix.altitude_m,
+                                         direction=TransformDirection.INVERSE)
+            assert np.linalg.norm(np.array(back) - enu[i]) < 1e-3
             e, n, u = pymap3d.geodetic2enu(fix.latitude_deg, fix.longitude_deg, fix.altitude_m, d.latitude_deg,
                                            d.longitude_deg, d.altitude_m)
             assert np.linalg.norm(np.array([e, n, u]) - enu[i]) < 1e-3
             assert fix.status == 2
+    # 2 km from the datum, where the ellipsoid falls 0.3 m below the ENU plane: still pymap3d's to 1 mm
+    far = np.array([1500.0, -1300.0, 25.0])
+    lon, lat, alt = to_geodetic.transform(*far)
+    assert np.linalg.norm(np.array(pymap3d.geodetic2enu(lat, lon, alt, d.latitude_deg, d.longitude_deg,
+                                                        d.altitude_m)) - far) < 1e-3
+    assert alt > d.altitude_m + far[2] + 0.2
+    for t in (0.0, 1.0, 2.5):
+        fixes = gnss.sample(0, q(t))
         # the heading: the platform's x axis in ENU (odom turned by 30 deg, then the slew)
         assert np.isclose(np.angle(np.exp(1j * (fixes[2].yaw_rad - np.radians(30.0) - q(t)[0]))), 0.0, atol=1e-9)
     # the antennas where the model puts them: the platform's pose and the link frame's offsets
@@ -148,7 +163,7 @@ def test_gnss_positions_map_back_through_pymap3d_to_the_antennas():
 
 
 def test_the_fix_status_sets_the_noise_and_the_status():
-    pytest.importorskip('pymap3d')
+    pytest.importorskip('pyproj')
     model = load_model()
     suite = SensorSuite(parse_sensors({}, model=model), model, physics_rate_hz=1000.0)
     q = model.state_from_joints()
@@ -183,7 +198,7 @@ def test_the_packaged_file_loads_and_bad_fields_are_named(tmp_path):
 
 
 def test_the_schedule_rates_latency_and_determinism():
-    pytest.importorskip('pymap3d')
+    pytest.importorskip('pyproj')
     from excavator_dynamics.sensors import SensorInputs
     model = load_model()
     cfg = parse_sensors({}, model=model)
@@ -261,10 +276,38 @@ def test_the_imu_arrays_one_call_is_its_triads_one_by_one_and_its_state_theirs()
             copy.set_state(json.loads(json.dumps(state)))
 
 
+@pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
+def test_the_simulators_one_call_equals_the_imus_at_the_models_accelerations(foundation):
+    """The simulator's path (the accelerations and the IMUs in one compiled call, from SensorInputs.dynamics)
+    gives what the IMUs measure at qdd from the model's forward dynamics (ExcavatorModel.actuator_accelerations
+    under the simulator's held actuators, and a tip force), bit for bit, with the errors of one seed."""
+    from excavator_dynamics.sim.simulator import Simulator
+    from excavator_dynamics.soil import load_soil
+    model = load_model(foundation=foundation)
+    sim = Simulator(model, rate_hz=1000.0, soil=load_soil(model))
+    cfg = parse_sensors({}, model=model).imu
+    fused, given = (ImuArray(cfg, model, np.random.SeedSequence(3)) for _ in range(2))
+    sim.command(slew_torque_nm=2.0e4, cylinder_forces_n=np.array([4.0e5, -1.5e5, 1.0e5]))
+    for i in range(30):
+        sim.step(10)
+        x = sim.sensor_inputs()
+        assert x.qdd is None
+        p, actuators, tip_force = x.dynamics
+        np.testing.assert_array_equal(actuators, [2.0e4, 4.0e5, -1.5e5, 1.0e5])
+        if i % 2:               # a digging resistance at the tip (world frame, N)
+            tip_force = np.array([-2.0e4, 1.0e3, 3.0e4])
+        qdd = sim.data.loaded.actuator_accelerations(x.q, x.qd, float(actuators[0]), actuators[1:], tip_force)
+        a = fused.sample(0, x.q, x.qd, None, (p, actuators, tip_force))
+        b = given.sample(0, x.q, x.qd, qdd)
+        np.testing.assert_array_equal(a.values, b.values)
+    assert np.abs(qdd).max() > 1e-3
+
+
 def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
     """SensorEncoder's patched templates are rosbags' serialization of sensor_message: IMUs, fixes with and
-    without a fix, the heading, the transducers' JointState and FluidPressure; released together or alone."""
-    pytest.importorskip('pymap3d')
+    without a fix, the heading, the transducers' JointState and FluidPressure; released together or alone; an
+    IMU array's sample time from its values (the node's path)."""
+    pytest.importorskip('pyproj')
     from excavator_dynamics.recording.cdr import SensorEncoder
     from excavator_dynamics.recording.messages import typestore
     from excavator_dynamics.sensors.transducers import HydraulicTransducers
@@ -279,7 +322,11 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
         if i == 25:
             suite.set_fix_status('none')
         stamp = 1_000_000_000 * 7 + i * 10_000_000
-        samples = suite.imus.sample(stamp, q(t), qd(t), qdd(t))
+        imus = suite.imus.sample(stamp, q(t), qd(t), qdd(t))
+        for s, (key, data) in zip(imus, encoder.encode(imus), strict=True):
+            assert key == s.key and data == encoder.serialize(s), (key, s)
+            n += 1
+        samples = list(imus)
         if i % 3 == 0:
             samples += suite.gnss.sample(stamp, q(t))
         samples += transducers.sample(stamp, np.full((4, 2), 1.0e7 + i), 2.0e7, np.array([2.5, 2.1, 1.7]))
@@ -288,4 +335,22 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
             for s, (key, data) in zip(block, encoder.encode(block), strict=True):
                 assert key == s.key and data == encoder.serialize(s), (key, s)
                 n += 1
-    assert n > 300 and all(v is not None for v in encoder._templates.values())
+    assert n > 460 and all(v is not None for v in encoder._templates.values())
+    assert all(v is not None for v in encoder._imu_blocks.values()) and encoder._imu_blocks
+
+
+def test_a_state_that_is_not_finite_gives_no_samples():
+    """A divergence (a NaN or an infinity in q or qd, even where the other is zero) is dropped and counted."""
+    from excavator_dynamics.sensors import SensorInputs
+    model = load_model()
+    suite = SensorSuite(parse_sensors({'gnss': {'enabled': False}}, model=model), model, physics_rate_hz=1000.0)
+    q, qd, qdd = _trajectory(model)
+    ok = SensorInputs(q(0.5), qd(0.5), qdd(0.5), None, 0.0, None)
+    assert suite.sample(0, 0, lambda: ok) == 4
+    for bad in (np.nan, np.inf, -np.inf):
+        for which in ('q', 'qd'):
+            state = {'q': q(0.5), 'qd': np.zeros(model.dof)}
+            state[which][1] = bad
+            x = SensorInputs(state['q'], state['qd'], qdd(0.5), None, 0.0, None)
+            assert suite.sample(10, 10, lambda x=x: x) == 0
+    assert suite.dropped_count == 6 and suite.sample_count == 4

@@ -220,11 +220,11 @@ def format_node_bench(result: dict[str, float]) -> str:
 
 
 def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Callable[[bool], None]:
-    """Publishers of the sensor topics on ``node`` (a node without sensors) and a switch: while on, each of
-    its publications also sends the sensor topics' bytes ``datas`` (CDR, by topic key) with bare
-    ``publish_raw`` calls at the default rates: the IMUs' four when the step count passes a multiple of 10
-    (100 Hz at 1 kHz), the GNSS topics' when it passes a multiple of 100 (10 Hz). The floor of publishing the
-    sensors, from the physics thread at the moments the node publishes them, without sampling or encoding."""
+    """Publishers of the sensor topics on ``node`` and a switch: while on, each of its publications also
+    sends the sensor topics' bytes ``datas`` (CDR, by topic key) with bare ``publish_raw`` calls at the
+    default rates: the IMUs' four when the step count passes a multiple of 10 (100 Hz at 1 kHz), the GNSS
+    topics' when it passes a multiple of 100 (10 Hz). The floor of publishing the sensors, from the physics
+    thread at the moments the node publishes them, without sampling or encoding."""
     from ..recording import topics as tp
     from ..ros.publication import topic_qos, topic_type
 
@@ -256,83 +256,93 @@ def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Call
     return switch
 
 
-def bench_node_sensors(slice_s: float = 3.0, *, pairs: int = 3, foundation: str = 'deformable',
-                       soil_resistance: str = 'fee', domain_id: int | None = None) -> dict[str, float]:
-    """The sensor set's cost on the node (issue 24's measure): CPU of ``excavator_sim`` in real time (1 kHz
-    physics, 250 Hz publication, no subscriber, hold fallback) without and with ``sensors: true`` at the
-    default rates of config/sensors.yaml (four IMUs, two GNSS antennas and the heading; the transducers only
-    under hydraulic actuation), and the floor of publishing them: the node without sensors sending the same
-    topics' bytes (430 messages a second) with bare ``publish_raw`` calls from its physics thread
-    (:func:`_bare_sensor_publishes`).
+#: the three states :func:`bench_node_sensors` cycles through
+SENSOR_BENCH_KINDS = ('without', 'with', 'floor')
 
-    Two nodes in this process (``sensors`` is read at start-up), each in its own context and namespace; one
-    runs while the other is paused, in ``pairs`` rounds of the three slices (without, with, the floor; the
-    order reversed every other round) of ``slice_s`` each, so that all see the machine loaded alike. The
-    paused node's idle threads count in every slice alike. Returns ``cpu_share_without``, ``cpu_share_with``,
-    ``cpu_share_floor`` (process CPU / wall over the slices of each), ``overhead_fraction``,
-    ``overhead_median`` (of the rounds'), ``floor_fraction`` (the bare publishes' share over the node's
-    without sensors), ``publish_rate_hz_with`` and the settings.
+
+def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: str = 'deformable',
+                       soil_resistance: str = 'fee', domain_id: int | None = None) -> dict[str, float]:
+    """The sensor set's cost on the node (issue 24's measure): the CPU of ``excavator_sim`` in real time (1 kHz
+    physics, 250 Hz publication, no subscriber, hold fallback) with ``sensors: true`` at the default rates of
+    config/sensors.yaml (four IMUs, two GNSS antennas and the heading; the transducers only under hydraulic
+    actuation) against the same node with its sensors switched off, and the floor of publishing them: the
+    node with its sensors off sending the same topics' bytes (430 messages a second) with bare
+    ``publish_raw`` calls from its physics thread (:func:`_bare_sensor_publishes`).
+
+    One node, switched between the three states (:data:`SENSOR_BENCH_KINDS`) every ``window_s`` of wall
+    time, under its lock, for ``cycles`` cycles (the order turning each cycle): the machine's speed, which
+    drifts by tens of percent over seconds on this kind of machine, is alike for the three within a cycle.
+    "Off" detaches the suite from the simulation core (no batch split at the sensors' steps, no sampling, no
+    sensor publication). Each window's CPU is the process's (``time.process_time``, whatever thread).
+    Returns ``cpu_share_<kind>`` (process CPU / wall over that kind's windows), ``overhead_fraction`` (with /
+    without - 1), ``overhead_median`` and ``overhead_p25`` / ``overhead_p75`` (of the cycles' ratios: the
+    spread), ``floor_fraction`` and ``floor_median``, ``publish_rate_hz_with`` and the settings.
     """
     from rclpy.parameter import Parameter
 
     from ..ros.process import freeze_gc
 
     base = _node_overrides(foundation, soil_resistance, 1000.0, 250.0)
-    nodes = {False: _node_in_process(domain_id, base, namespace='bench_without_sensors')}
+    node, executor, spinner, context = _node_in_process(domain_id, base + [Parameter('sensors', value=True)],
+                                                        namespace='bench_sensors')
     try:
-        nodes[True] = _node_in_process(domain_id, base + [Parameter('sensors', value=True)],
-                                       namespace='bench_with_sensors')
-        for node, *_ in nodes.values():
-            node.step(1000)                     # warm up (numba, DDS)
-            node.pause(True)
-        with_node = nodes[True][0]
-        suite, sim = with_node.sensors, with_node.core.sim
-        inputs = sim.sensor_inputs()
-        samples = [*suite.imus.sample(0, inputs.q, inputs.qd, inputs.qdd), *suite.gnss.sample(0, inputs.q)]
-        floor = _bare_sensor_publishes(nodes[False][0], with_node.publication.sensor_encoder.encode(samples))
-        for node, *_ in nodes.values():
-            node.start_physics()
+        node.step(1000)                         # warm up (numba, DDS)
+        suite, core = node.sensors, node.core
+        sampler = core.sampler
+        inputs = core.sim.sensor_inputs()
+        samples = [*suite.imus.sample(0, inputs.q, inputs.qd, None, inputs.dynamics), *suite.gnss.sample(0, inputs.q)]
+        floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
+        lock = node._lock
+
+        def switch(kind: str) -> None:
+            with lock:
+                core.sampler = sampler if kind == 'with' else None
+                node._sampler = sampler if kind == 'with' else None
+                floor(kind == 'floor')
+
+        switch('without')
+        node.start_physics()
         freeze_gc()
-
-        def measured(kind: str) -> tuple[float, float, int]:
-            node = nodes[kind == 'with'][0]
-            floor(kind == 'floor')
-            node.pause(False)
-            time.sleep(0.3)
-            n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
-            time.sleep(slice_s)
-            n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
-            node.pause(True)
-            floor(False)
-            return cpu1 - cpu0, wall1 - wall0, n1 - n0
-
-        kinds = ('without', 'with', 'floor')
-        runs = []
-        for i in range(pairs):                  # alternating order: a drift of the machine's speed cancels
-            slices = {kind: measured(kind) for kind in (kinds if i % 2 == 0 else kinds[::-1])}
-            runs.append(slices)
+        time.sleep(0.5)
+        cpu = {kind: [] for kind in SENSOR_BENCH_KINDS}
+        wall = {kind: [] for kind in SENSOR_BENCH_KINDS}
+        published = {kind: 0 for kind in SENSOR_BENCH_KINDS}
+        for i in range(cycles):
+            order = SENSOR_BENCH_KINDS[i % 3:] + SENSOR_BENCH_KINDS[:i % 3]
+            for kind in (order if i % 2 == 0 else order[::-1]):
+                switch(kind)
+                n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
+                time.sleep(window_s)
+                n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
+                cpu[kind].append(cpu1 - cpu0)
+                wall[kind].append(wall1 - wall0)
+                published[kind] += n1 - n0
+        switch('with')
     finally:
-        for parts in nodes.values():
-            _close_node(*parts)
-    share = {kind: sum(r[kind][0] for r in runs) / sum(r[kind][1] for r in runs) for kind in kinds}
-    return {'cpu_share_without': share['without'], 'cpu_share_with': share['with'],
-            'cpu_share_floor': share['floor'],
+        _close_node(node, executor, spinner, context)
+    share = {kind: sum(cpu[kind]) / sum(wall[kind]) for kind in SENSOR_BENCH_KINDS}
+    per_cycle = {kind: np.array(cpu[kind]) / np.array(wall[kind]) for kind in SENSOR_BENCH_KINDS}
+    ratio = per_cycle['with'] / per_cycle['without'] - 1.0
+    floor_ratio = per_cycle['floor'] / per_cycle['without'] - 1.0
+    return {**{f'cpu_share_{kind}': share[kind] for kind in SENSOR_BENCH_KINDS},
             'overhead_fraction': share['with'] / share['without'] - 1.0,
-            'overhead_median': float(np.median([(r['with'][0] / r['with'][1]) / (r['without'][0] / r['without'][1])
-                                                - 1.0 for r in runs])),
-            'floor_fraction': share['floor'] / share['without'] - 1.0,
-            'publish_rate_hz_with': sum(r['with'][2] for r in runs) / sum(r['with'][1] for r in runs),
-            'slice_s': slice_s, 'pairs': pairs, 'foundation': foundation, 'soil_resistance': soil_resistance,
+            'overhead_median': float(np.median(ratio)),
+            'overhead_p25': float(np.percentile(ratio, 25)), 'overhead_p75': float(np.percentile(ratio, 75)),
+            'floor_fraction': share['floor'] / share['without'] - 1.0, 'floor_median': float(np.median(floor_ratio)),
+            'publish_rate_hz_with': published['with'] / sum(wall['with']),
+            'window_s': window_s, 'cycles': cycles, 'foundation': foundation, 'soil_resistance': soil_resistance,
             'load_average': _load_average()}
 
 
 def format_sensor_bench(r: Mapping[str, float]) -> str:
     """Two lines for :func:`bench_node_sensors`'s result."""
     return (f'sensors on the node ({r["foundation"]} foundation, soil {r["soil_resistance"]}, 1 kHz physics, 250 Hz '
-            f'publication, the default sensor rates, real time; {r["pairs"]} x {r["slice_s"]:g} s without / with / '
-            f'floor; load average {r["load_average"]:.2f}): CPU {r["cpu_share_without"]:.3f} -> '
-            f'{r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % (median of the rounds '
-            f'{100 * r["overhead_median"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published '
-            f'with them\n'
+            f'publication, the default sensor rates, real time; one node switched off / on / floor every '
+            f'{r["window_s"]:g} s, {r["cycles"]} cycles; load average {r["load_average"]:.2f}): CPU '
+            f'{r["cpu_share_without"]:.3f} -> {r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % '
+            f'(median of the cycles {100 * r["overhead_median"]:+.1f} %, quartiles {100 * r["overhead_p25"]:+.1f} / '
+            f'{100 * r["overhead_p75"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published with '
+            f'them\n'
             f'  the floor: the node without sensors and 430 bare publish_raw calls a second of their bytes '
-            f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} %')
+            f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} % (median of the cycles '
+            f'{100 * r["floor_median"]:+.1f} %)')

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from rosbags.interfaces import Nodetype
 
+from excavator_dynamics.dynamics.jit import njit
 from excavator_dynamics.recording.messages import NS_PER_S, MessageFactory, TfChain
 from excavator_dynamics.sim.simulator import SNAPSHOT_NUMBERS
 
@@ -390,6 +391,32 @@ class _SensorBlock(NamedTuple):
     fast: tuple[int, ...]   # the indices of the samples patched
 
 
+@njit(cache=True)
+def _patch_slots(f8: np.ndarray, f8_dst: np.ndarray, values: np.ndarray, u4: np.ndarray, sec_dst: np.ndarray,
+           nsec_dst: np.ndarray, sec: int, nsec: int) -> None:
+    """``values`` (any shape, C order) into the float64 slots ``f8_dst`` of a buffer, the stamp into its
+    uint32 slots: one compiled call, where three numpy assignments cost three times as much after the physics
+    thread's sleep (docs/performance.md, the sensors)."""
+    v = values.reshape(-1)
+    for i in range(f8_dst.shape[0]):
+        f8[f8_dst[i]] = v[i]
+    for i in range(sec_dst.shape[0]):
+        u4[sec_dst[i]] = sec
+        u4[nsec_dst[i]] = nsec
+
+
+class _ImuBlock(NamedTuple):
+    """An IMU array's samples of one time in one buffer: the slots of its ``values`` (2m, 3) in their order."""
+
+    f8: np.ndarray
+    u4: np.ndarray
+    keys: tuple[str, ...]
+    views: tuple[memoryview, ...]   # each sample's message in the buffer
+    f8_dst: np.ndarray
+    sec_dst: np.ndarray
+    nsec_dst: np.ndarray
+
+
 class SensorEncoder:
     """Sensor samples (excavator_dynamics.sensors) -> their topics' CDR bytes, fast: rosbags serializes the
     first sample of each kind, topic and constant fields (:func:`~excavator_dynamics.recording.messages.
@@ -408,6 +435,7 @@ class SensorEncoder:
         self.ts = ts
         self._templates: dict[tuple, _SensorTemplate | None] = {}
         self._blocks: dict[tuple, _SensorBlock] = {}
+        self._imu_blocks: dict[Any, _ImuBlock | None] = {}      # by ImuArray (its frames, variances stay put)
 
     def serialize(self, sample: Any) -> bytes:
         """rosbags' serialization of the sample's message (the slow path, and the reference)."""
@@ -465,8 +493,38 @@ class SensorEncoder:
             np.concatenate(f8_dst) if f8_dst else np.zeros(0, dtype=np.int64), tuple(stamp_dst), tuple(fast))
         return block
 
+    def _imu_block(self, samples: Any) -> _ImuBlock | None:
+        """The block of an IMU array's samples, its slots in the order of their ``values`` (None: a sample
+        rosbags must serialize)."""
+        listed = list(samples)
+        variants = tuple(map(_sensor_variant, listed))
+        block = self._blocks.get(variants) or self._block(variants, listed)
+        m = len(listed)
+        if len(block.fast) != m:
+            return None
+        dst = block.f8_dst.reshape(m, 2, 3)     # per sample: angular velocity, linear acceleration
+        return _ImuBlock(block.f8, np.frombuffer(block.buf, dtype='<u4'), tuple(s.key for s in listed),
+                         tuple(block.view[a:b] for a, b in block.spans),    # type: ignore[misc]  # all fast
+                         np.ascontiguousarray(dst.transpose(1, 0, 2)).reshape(-1),
+                         np.array([sec for sec, _ in block.stamp_dst]), np.array([ns for _, ns in block.stamp_dst]))
+
+    def _encode_imus(self, samples: Any) -> list[tuple[str, bytes]]:
+        """An :class:`~excavator_dynamics.sensors.imu.ImuSamples`' CDR: its ``values`` patched in one compiled call."""
+        array = samples.array
+        if array not in self._imu_blocks:
+            self._imu_blocks[array] = self._imu_block(samples)
+        block = self._imu_blocks[array]
+        if block is None:
+            return self.encode(list(samples))
+        _patch_slots(block.f8, block.f8_dst, samples.values, block.u4, block.sec_dst, block.nsec_dst,
+               *divmod(samples.stamp_ns, NS_PER_S))
+        return [(key, bytes(view)) for key, view in zip(block.keys, block.views, strict=True)]
+
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
-        """``[(topic key, CDR bytes)]`` of samples released together, in their order."""
+        """``[(topic key, CDR bytes)]`` of samples released together, in their order (an IMU array's
+        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time: from its values directly)."""
+        if type(samples).__name__ == 'ImuSamples':
+            return self._encode_imus(samples)
         if not samples:
             return []
         variants = tuple(map(_sensor_variant, samples))

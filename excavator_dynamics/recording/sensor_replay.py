@@ -130,8 +130,7 @@ class SensorReplay:
             if status is not None:
                 self.suite.set_fix_status(status)
             self._next_event += 1
-        accelerations = self.suite.needs_accelerations
-        self.suite.sample(total, self.time_ns(total), lambda: sim.sensor_inputs(accelerations=accelerations))
+        self.suite.sample(total, self.time_ns(total), sim.sensor_inputs)
 
     def release(self, now_ns: int) -> None:
         """A publication at ``now_ns``: the samples whose latency has passed were published (and recorded)."""

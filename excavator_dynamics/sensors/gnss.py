@@ -1,5 +1,6 @@
 """GNSS on the cab: the two antennas' positions as latitude, longitude and height (WGS84) from a local datum
-through pymap3d (``enu2geodetic``), RTK-class noise by fix status, and the dual-antenna heading. No ROS import.
+through PROJ (pyproj: the datum's topocentric frame, then geocentric to geodetic, on WGS84), RTK-class noise by
+fix status, and the dual-antenna heading. No ROS import.
 
 The datum is odom's origin (the paper's O); odom's x axis points ``odom_yaw_deg`` counter-clockwise from
 east, z up: ENU = Rz(odom_yaw) odom. The heading is the platform's x axis's yaw in ENU (counter-clockwise
@@ -9,7 +10,7 @@ platform frame; with noise it comes from the noisy antenna positions, so the two
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -39,13 +40,18 @@ class HeadingSample(NamedTuple):
     variance_rad2: float
 
 
-def _pymap3d():
+def enu_to_geodetic(latitude_deg: float, longitude_deg: float, altitude_m: float) -> Any:
+    """A pyproj Transformer from a datum's local ENU (m) to WGS84 (longitude deg, latitude deg, height m):
+    PROJ's ``topocentric`` conversion inverted, then ``cart`` inverted (geocentric to geodetic), in one
+    pipeline. pyproj's Transformer is thread-safe (3.1+)."""
     try:
-        import pymap3d
+        from pyproj import Transformer
     except ImportError as exc:      # an optional dependency: the sensors extra
-        raise ImportError('GNSS sensors need pymap3d: pip install "excavator_dynamics[sensors]" '
+        raise ImportError('GNSS sensors need pyproj: pip install "excavator_dynamics[sensors]" '
                           '(or turn them off: sensors.gnss.enabled: false)') from exc
-    return pymap3d
+    return Transformer.from_pipeline(
+        f'+proj=pipeline +step +inv +proj=topocentric +ellps=WGS84 +lat_0={latitude_deg!r} '
+        f'+lon_0={longitude_deg!r} +h_0={altitude_m!r} +step +inv +proj=cart +ellps=WGS84')
 
 
 class GnssReceiver:
@@ -53,7 +59,7 @@ class GnssReceiver:
 
     def __init__(self, config: GnssConfig, model, seed: np.random.SeedSequence, *, fix_status: str = 'fix') -> None:
         self.config, self.model = config, model
-        self.pm = _pymap3d()
+        self._to_geodetic = enu_to_geodetic(config.latitude_deg, config.longitude_deg, config.altitude_m).transform
         self.points = np.array([R_REP_PAPER.T @ xyz for _, xyz in config.antennas])   # platform body frame
         self.keys = tuple(f'gnss_{name}' for name, _ in config.antennas)
         self.frames = tuple(f'gnss_{name}' for name, _ in config.antennas)
@@ -65,6 +71,10 @@ class GnssReceiver:
         self.baseline_m = float(np.hypot(base[0], base[1]))
         (self._rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
         self.fix_status = fix_status
+        #: the fixes' ENU variance diagonal by fix status (read-only: every fix of a status shares it)
+        self._variance = {status: np.array([h, h, v]) ** 2 for status, (h, v) in config.sigma_m.items()}
+        for variance in self._variance.values():
+            variance.setflags(write=False)
 
     def set_fix_status(self, status: str) -> None:
         if status not in STATUS_CODE:
@@ -86,16 +96,16 @@ class GnssReceiver:
             return [FixSample(k, stamp_ns, f, STATUS_CODE[status], nan, nan, nan, np.full(3, nan))
                     for k, f in zip(self.keys, self.frames, strict=True)]     # no fix: no heading either
         h, v = d.sigma_m[status]
-        sigma = np.array([h, h, v])
-        noise = self._rng.standard_normal((2, 3)) * sigma if d.noise else np.zeros((2, 3))
-        measured = enu + noise
-        lat, lon, alt = self.pm.enu2geodetic(measured[:, 0], measured[:, 1], measured[:, 2], d.latitude_deg,
-                                             d.longitude_deg, d.altitude_m)
-        out: list = [FixSample(k, stamp_ns, f, STATUS_CODE[status], float(lat[i]), float(lon[i]), float(alt[i]),
-                               sigma ** 2)
-                     for i, (k, f) in enumerate(zip(self.keys, self.frames, strict=True))]
-        b = measured[1] - measured[0]
-        yaw = math.atan2(b[1], b[0]) - self.baseline_yaw
+        # in floats: each numpy call costs tens of µs after the physics thread's sleep (docs/performance.md)
+        draws = self._rng.standard_normal(6).tolist() if d.noise else [0.0] * 6
+        to_geodetic, variance, code = self._to_geodetic, self._variance[status], STATUS_CODE[status]
+        measured = [(e + draws[3 * i] * h, n + draws[3 * i + 1] * h, u + draws[3 * i + 2] * v)
+                    for i, (e, n, u) in enumerate(enu.tolist())]
+        out: list = []
+        for k, f, (e, n, u) in zip(self.keys, self.frames, measured, strict=True):
+            lon, lat, alt = to_geodetic(e, n, u)        # scalars: a third of the cost of one call on arrays
+            out.append(FixSample(k, stamp_ns, f, code, lat, lon, alt, variance))
+        yaw = math.atan2(measured[1][1] - measured[0][1], measured[1][0] - measured[0][0]) - self.baseline_yaw
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
         out.append(HeadingSample('gnss_heading', stamp_ns, self.frames[0], yaw, 2.0 * h * h / self.baseline_m ** 2))
         return out

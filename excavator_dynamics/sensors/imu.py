@@ -13,14 +13,15 @@ frame <- S is ``R_BS = R_REP_PAPER^T R(rpy)``. What an ideal IMU measures, in S:
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, overload
 
 import numpy as np
 
 from ..conventions import R_REP_PAPER
 from ..dynamics.kernel import workspace_size
 from .config import ImuConfig, ImuMount
-from .kernel import imu_measure
+from .kernel import imu_measure, imu_measure_dynamics
 from .noise import TriadBank, TriadErrors
 
 
@@ -43,6 +44,39 @@ class ImuSample(NamedTuple):
     linear_acceleration_m_s2: np.ndarray    # (3,) specific force
     gyro_variance: float                    # (rad/s)^2 per axis: the white noise's at the rate
     accel_variance: float
+
+
+class ImuSamples(Sequence[ImuSample]):
+    """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
+    (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
+    wrote. The node's publication encodes ``values`` straight into the topics' CDR
+    (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`), without making the m samples."""
+
+    __slots__ = ('array', 'stamp_ns', 'values')
+
+    def __init__(self, array: ImuArray, stamp_ns: int, values: np.ndarray) -> None:
+        self.array, self.stamp_ns, self.values = array, stamp_ns, values
+
+    def __len__(self) -> int:
+        return len(self.array.keys)
+
+    @overload
+    def __getitem__(self, i: int) -> ImuSample: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[ImuSample]: ...
+
+    def __getitem__(self, i: int | slice) -> ImuSample | list[ImuSample]:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        a, m = self.array, len(self)
+        if not -m <= i < m:
+            raise IndexError(f'ImuSamples: index {i} out of range for {m} IMUs')
+        i %= m
+        return ImuSample(a.keys[i], self.stamp_ns, a.frames[i], self.values[i], self.values[m + i], a.gyro_variance,
+                         a.accel_variance)
+
+    def __repr__(self) -> str:
+        return f'ImuSamples({list(self)!r})'
 
 
 class ImuArray:
@@ -68,7 +102,7 @@ class ImuArray:
         #: the gyroscopes (rows 0..m-1) and the accelerometers (m..2m-1), their errors in one bank
         self.bank = TriadBank([g for g, _ in errors] + [a for _, a in errors])
         self.keys = tuple(f'imu_{mo.body}' for mo in self.mounts)
-        self._frames = tuple(mo.frame_id for mo in self.mounts)
+        self.frames = tuple(mo.frame_id for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
         # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
@@ -78,6 +112,7 @@ class ImuArray:
         self._g = float(model.params.gravity_m_s2)
         self._kinematics = model.kinematics_arguments
         self._ws = np.empty(workspace_size(model.dof))
+        self._qdd = np.empty(model.dof)         # the accelerations of the dynamics path (scratch)
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -106,12 +141,23 @@ class ImuArray:
         m = len(self.mounts)
         return both[:m], both[m:]
 
-    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> list[ImuSample]:
-        measured = self._measure(q, qd, qdd, True)
-        m = len(self.mounts)
-        gv, av = self.gyro_variance, self.accel_variance
-        return [ImuSample(key, stamp_ns, frame, rate, force, gv, av)
-                for key, frame, rate, force in zip(self.keys, self._frames, measured[:m], measured[m:], strict=True)]
+    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray | None,
+               dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> ImuSamples:
+        """Every IMU's measurement at the state (q, qd, qdd), stamped ``stamp_ns``: their errors advance.
+
+        With ``qdd`` None, ``dynamics`` = (the bound model parameters, the actuators (4,), the tip force (3,),
+        as :attr:`SensorInputs.dynamics`) gives the accelerations, in the same compiled call
+        (:func:`.kernel.imu_measure_dynamics`): the simulator's path. Float64, C-contiguous arrays there."""
+        if qdd is not None:
+            return ImuSamples(self, stamp_ns, self._measure(q, qd, qdd, True))
+        if dynamics is None:
+            raise ValueError('ImuArray.sample: give qdd or the dynamics (parameters, actuators, tip force)')
+        out = np.empty((2 * len(self.mounts), 3))
+        bank = self.bank
+        p, actuators, tip_force = dynamics
+        imu_measure_dynamics(p, q, qd, actuators, tip_force, self._ws, self.bodies, self._r, self._r_sb, self._g,
+                             bank.matrix, bank.consts, bank.bias, bank.next_draws(), out, self._qdd)
+        return ImuSamples(self, stamp_ns, out)
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

@@ -1,14 +1,16 @@
-"""The IMU array's one compiled call a sample time (:func:`imu_measure`): every IMU's ideal angular rate and
-specific force from the recursive kinematics' terms, then every gyroscope's and accelerometer's errors
-(:class:`~.noise.TriadBank`'s model, the same operations in the same order). numba, compiled by
-``excavator warm``'s ``sensors`` job; no ROS import."""
+"""The IMU array's one compiled call a sample time: every IMU's ideal angular rate and specific force from
+the recursive kinematics' terms, then every gyroscope's and accelerometer's errors (:class:`~.noise.TriadBank`'s
+model, the same operations in the same order). :func:`imu_measure` takes the accelerations; the simulator's
+path, :func:`imu_measure_dynamics`, computes them first, the forward dynamics the integrators evaluate, whose
+kinematics it then reads: one call instead of two (after a sleep of the physics thread each Python-level call
+costs tens of µs: docs/performance.md). numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
 from __future__ import annotations
 
 import numpy as np
 
 from ..conventions import FloatArray
 from ..dynamics.jit import njit
-from ..dynamics.kernel import _kinematics_into
+from ..dynamics.kernel import _accelerations_into, _kinematics_into
 
 #: the columns of :func:`imu_measure`'s ``consts`` (one row a triad)
 TURN_ON, PHI, GM_DRIVE, RW_STEP, SIGMA_WHITE, RANGE, RESOLUTION, NOISE = 0, 3, 4, 5, 6, 7, 8, 9
@@ -32,8 +34,31 @@ def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: 
     this sample's standard normal draws of the drive, the walk and the white noise): y = M x + turn-on +
     biases + white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded.
     """
-    n = qdd.shape[0]
     _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
+    _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
+    if errors:
+        _errors_into(matrix, consts, bias, draws, out)
+
+
+@njit(cache=True)
+def imu_measure_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray,
+                         tip_force: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
+                         gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray,
+                         draws: FloatArray, out: FloatArray, qdd: FloatArray) -> None:
+    """:func:`imu_measure` with errors at the accelerations of the dynamics: qdd (into ``qdd``) from the bound
+    model ``p``, the actuators (slew torque, three cylinder forces) and the tip force held, as the
+    integrators' right-hand side has it (``dynamics.bound.actuator_accelerations``); the kinematics are those
+    its evaluation left in ``ws``."""
+    _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd)
+    _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
+    _errors_into(matrix, consts, bias, draws, out)
+
+
+@njit(cache=True, inline='always')
+def _ideal_into(ws: FloatArray, qdd: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
+                gravity: float, out: FloatArray) -> None:
+    """The ideal rates and specific forces (see :func:`imu_measure`) from the kinematics in ``ws``."""
+    n = qdd.shape[0]
     rot = ws[0:45].reshape((5, 3, 3))
     omega = ws[120:135].reshape((5, 3))
     eps_b = ws[135:150].reshape((5, 3))
@@ -41,10 +66,10 @@ def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: 
     jw = ws[165:165 + 15 * n].reshape((5, 3, n))
     jv = ws[165 + 15 * n:165 + 30 * n].reshape((5, 3, n))
     m = bodies.shape[0]
+    eps = np.empty(3)
+    f = np.empty(3)
     for j in range(m):
         b = bodies[j]
-        eps = np.empty(3)
-        f = np.empty(3)
         for i in range(3):
             e = 0.0
             a = 0.0
@@ -63,10 +88,14 @@ def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: 
         for i in range(3):
             out[j, i] = r_sb[j, i, 0] * w0 + r_sb[j, i, 1] * w1 + r_sb[j, i, 2] * w2
             out[m + j, i] = r_sb[j, i, 0] * f[0] + r_sb[j, i, 1] * f[1] + r_sb[j, i, 2] * f[2]
-    if not errors:
-        return
+
+
+@njit(cache=True, inline='always')
+def _errors_into(matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws: FloatArray,
+                 out: FloatArray) -> None:
+    """Every row's triad errors (see :func:`imu_measure`), in place."""
     x = np.empty(3)
-    for k in range(2 * m):
+    for k in range(out.shape[0]):
         for i in range(3):
             x[i] = out[k, i]
         noisy = consts[k, NOISE] != 0.0

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -24,14 +24,18 @@ from .transducers import HydraulicTransducers
 
 
 class SensorInputs(NamedTuple):
-    """What the sensors read from the simulation at a step (paper frames, SI)."""
+    """What the sensors read from the simulation at a step (paper frames, SI). Read at once: a simulator's
+    inputs (:meth:`Simulator.sensor_inputs`) are its own arrays, which its next step changes."""
 
     q: np.ndarray
     qd: np.ndarray
-    qdd: np.ndarray
+    qdd: np.ndarray | None                      # None: from ``dynamics``
     chamber_pressures_pa: np.ndarray | None     # (4, 2): hydraulic only
     pump_pressure_pa: float
     cylinder_lengths_m: np.ndarray | None
+    #: what gives qdd when it is None: (the bound model parameters, the actuators (4,), the tip force (3,)),
+    #: the forward dynamics the integrators evaluate, computed in the IMUs' compiled call
+    dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def period_steps(rate_hz: float, physics_rate_hz: float, field: str) -> int:
@@ -48,7 +52,7 @@ class _Group(NamedTuple):
     name: str
     period: int
     latency_ns: int
-    sample: Callable[[int, SensorInputs], list]
+    sample: Callable[[int, SensorInputs], Sequence[Any]]
 
 
 class SensorSuite:
@@ -77,7 +81,7 @@ class SensorSuite:
             groups.append(_Group('imu', period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
                                  round(c.imu.latency_s * 1e9),
-                                 lambda t, x: imus.sample(t, x.q, x.qd, x.qdd)))
+                                 lambda t, x: imus.sample(t, x.q, x.qd, x.qdd, x.dynamics)))
         if c.gnss.enabled:
             gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
             groups.append(_Group('gnss', period_steps(c.gnss.rate_hz, physics_rate_hz,
@@ -94,8 +98,7 @@ class SensorSuite:
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
-        self.needs_accelerations = self.imus is not None
-        self._pending: deque[tuple[int, list]] = deque()     # (release time ns, a group's samples), in release order
+        self._pending: deque[tuple[int, Sequence[Any]]] = deque()     # (release time ns, a group's samples), in release order
         self.sample_count = 0
         self.dropped_count = 0
 
@@ -139,7 +142,7 @@ class SensorSuite:
         if not due:
             return 0
         x = inputs()
-        if not math.isfinite(float(x.q.sum()) + float(x.qd.sum())):     # a NaN or an infinity: a divergence
+        if not math.isfinite(x.q @ x.qd):       # a NaN or an infinity in either (inf * 0 is NaN): a divergence
             self.dropped_count += 1
             return 0
         n = 0
@@ -156,16 +159,18 @@ class SensorSuite:
         self.sample_count += n
         return n
 
-    def release(self, now_ns: int) -> list[Any]:
-        """The samples whose latency has passed at ``now_ns``, oldest release first."""
+    def release(self, now_ns: int) -> Sequence[Any]:
+        """The samples whose latency has passed at ``now_ns``, oldest release first (one group's sample time
+        alone: that group's own sequence, e.g. an :class:`~.imu.ImuSamples`)."""
         pending = self._pending
         if not pending or pending[0][0] > now_ns:
             return []
-        out = pending.popleft()[1]
-        if pending and pending[0][0] <= now_ns:
-            out = list(out)
-            while pending and pending[0][0] <= now_ns:
-                out.extend(pending.popleft()[1])
+        first = pending.popleft()[1]
+        if not pending or pending[0][0] > now_ns:
+            return first
+        out = list(first)
+        while pending and pending[0][0] <= now_ns:
+            out.extend(pending.popleft()[1])
         return out
 
     def set_fix_status(self, status: str) -> None:

@@ -3,6 +3,7 @@ sampled at its steps of a :class:`~excavator_dynamics.sim.stepping.SteppedSimula
 batches there), stamped with the core's sim time (monotonic across resets), from the Simulator's state."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from .stepping import SteppedSimulation
@@ -20,10 +21,10 @@ class SuiteSampler:
         self.next_due = suite.next_due
 
     def sample(self, step: int) -> None:
-        sim, accelerations = self.core.sim, self.suite.needs_accelerations
-        self.suite.sample(step, self.core.time_ns(step), lambda: sim.sensor_inputs(accelerations=accelerations))
+        core = self.core
+        self.suite.sample(step, core.time_ns(step), core.sim.sensor_inputs)
 
-    def release(self, now_ns: int) -> list[Any]:
+    def release(self, now_ns: int) -> Sequence[Any]:
         """The samples due for publication at ``now_ns`` (their latency passed)."""
         return self.suite.release(now_ns)
 

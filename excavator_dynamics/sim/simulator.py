@@ -327,21 +327,16 @@ class Simulator:
                         *[values[at] for at in _OUTPUT_SLICES],  # type: ignore[arg-type]
                         depth, payload, **(self._hydraulic_outputs() if self.hydraulics is not None else {}))  # type: ignore[arg-type]
 
-    def accelerations(self) -> np.ndarray:
-        """qdd (n,) at the current state under the held actuator forces and digging resistance: the
-        accelerations the next step starts from (what an IMU at this instant feels)."""
-        a = self._actuators
-        return self.data.loaded.actuator_accelerations(self.q, self.qd, float(a[0]), a[1:], self._tip_force)
-
-    def sensor_inputs(self, *, accelerations: bool = True) -> SensorInputs:
-        """What the sensors (excavator_dynamics.sensors) read now: the state, its accelerations (skipped,
-        zeros, with ``accelerations=False``), the circuit's pressures and the cylinder lengths."""
+    def sensor_inputs(self) -> SensorInputs:
+        """What the sensors (excavator_dynamics.sensors) read now: the state, the inputs of its accelerations
+        (the IMUs compute them: :attr:`SensorInputs.dynamics`), the circuit's pressures and the cylinder
+        lengths. The simulator's own arrays: read them before the next step."""
         from ..sensors.suite import SensorInputs
         h = self.hydraulics
-        qdd = self.accelerations() if accelerations else np.zeros(self.model.dof)
-        return SensorInputs(self.q.copy(), self.qd.copy(), qdd,
-                            None if h is None else h.chamber_pressures_pa, 0.0 if h is None else h.pump_pressure_pa,
-                            None if h is None else self.model.cylinder_lengths(self.q))
+        return SensorInputs(self.q, self.qd, None, None if h is None else h.chamber_pressures_pa,
+                            0.0 if h is None else h.pump_pressure_pa,
+                            None if h is None else self.model.cylinder_lengths(self.q),
+                            (self.data.loaded.bound_parameters, self._actuators, self._tip_force))
 
     def _hydraulic_outputs(self) -> dict[str, object]:
         h = self.hydraulics

@@ -92,11 +92,17 @@ def run_job(name: str) -> float:
         model = load_model(foundation=foundation)
         q = model.state_from_joints()
         qd = np.zeros_like(q)
-        if name == 'sensors':                              # the IMUs' kernel and the kinematics it reads
+        if name == 'sensors':                              # the IMUs' kernels and the kinematics they read
             from ..sensors import parse_sensors
             from ..sensors.imu import ImuArray
             imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
             imus.sample(0, q, qd, qd)
+            samples = imus.sample(0, q, qd, None, (model.bound_parameters, np.zeros(4), np.zeros(3)))
+            from ..recording.cdr import SensorEncoder  # the node's encoding of them (its patch)
+            from ..recording.messages import typestore
+            encoder = SensorEncoder(typestore())
+            encoder.encode(samples)
+            encoder.encode(samples)
             model.body_poses(q)
             continue
         if name == 'control':
