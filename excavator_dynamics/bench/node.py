@@ -6,6 +6,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -256,8 +257,34 @@ def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Call
     return switch
 
 
-#: the three states :func:`bench_node_sensors` cycles through
-SENSOR_BENCH_KINDS = ('without', 'with', 'floor')
+#: the states :func:`bench_node_sensors` cycles through: the sensors off, only the batch split at their
+#: steps, sampled but not published, on, and the floor (off, their bytes sent bare)
+SENSOR_BENCH_KINDS = ('without', 'split', 'sampled', 'with', 'floor')
+
+
+class _SplitOnly:
+    """A sampler due where the sensors' is, sampling nothing: the batch split alone."""
+
+    def __init__(self, sampler: Any) -> None:
+        self.due, self.next_due = sampler.due, sampler.next_due
+
+    def sample(self, step: int) -> None:
+        pass
+
+    def release(self, now_ns: int) -> list:
+        return []
+
+
+class _Unpublished:
+    """The sensors' sampler, its releases dropped: sampling without publication."""
+
+    def __init__(self, sampler: Any) -> None:
+        self.due, self.next_due, self.sample, self._release = (sampler.due, sampler.next_due, sampler.sample,
+                                                               sampler.release)
+
+    def release(self, now_ns: int) -> list:
+        self._release(now_ns)
+        return []
 
 
 def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: str = 'deformable',
@@ -269,14 +296,15 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
     node with its sensors off sending the same topics' bytes (430 messages a second) with bare
     ``publish_raw`` calls from its physics thread (:func:`_bare_sensor_publishes`).
 
-    One node, switched between the three states (:data:`SENSOR_BENCH_KINDS`) every ``window_s`` of wall
-    time, under its lock, for ``cycles`` cycles (the order turning each cycle): the machine's speed, which
-    drifts by tens of percent over seconds on this kind of machine, is alike for the three within a cycle.
-    "Off" detaches the suite from the simulation core (no batch split at the sensors' steps, no sampling, no
-    sensor publication). Each window's CPU is the process's (``time.process_time``, whatever thread).
-    Returns ``cpu_share_<kind>`` (process CPU / wall over that kind's windows), ``overhead_fraction`` (with /
-    without - 1), ``overhead_median`` and ``overhead_p25`` / ``overhead_p75`` (of the cycles' ratios: the
-    spread), ``floor_fraction`` and ``floor_median``, ``publish_rate_hz_with`` and the settings.
+    One node, switched between the states of :data:`SENSOR_BENCH_KINDS` every ``window_s`` of wall time,
+    under its lock, for ``cycles`` cycles (the order turning each cycle): the machine's speed, which drifts
+    by tens of percent over seconds on this kind of machine, is alike for all within a cycle. "Off" detaches
+    the suite from the simulation core (no batch split at the sensors' steps, no sampling, no sensor
+    publication); "split" and "sampled" tell where the cost goes. Each window's CPU is the process's
+    (``time.process_time``, whatever thread). Returns ``cpu_share_<kind>`` (process CPU / wall over that
+    kind's windows), ``<kind>_fraction`` and ``<kind>_median`` (against "without": the shares', the median of
+    the cycles'), ``overhead_fraction`` (with / without - 1), ``overhead_median`` and ``overhead_p25`` /
+    ``overhead_p75`` (of the cycles' ratios: the spread), ``publish_rate_hz_with`` and the settings.
     """
     from rclpy.parameter import Parameter
 
@@ -294,10 +322,11 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
         floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
         lock = node._lock
 
+        samplers = {'with': sampler, 'split': _SplitOnly(sampler), 'sampled': _Unpublished(sampler)}
+
         def switch(kind: str) -> None:
             with lock:
-                core.sampler = sampler if kind == 'with' else None
-                node._sampler = sampler if kind == 'with' else None
+                core.sampler = node._sampler = samplers.get(kind)
                 floor(kind == 'floor')
 
         switch('without')
@@ -308,7 +337,7 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
         wall = {kind: [] for kind in SENSOR_BENCH_KINDS}
         published = {kind: 0 for kind in SENSOR_BENCH_KINDS}
         for i in range(cycles):
-            order = SENSOR_BENCH_KINDS[i % 3:] + SENSOR_BENCH_KINDS[:i % 3]
+            order = SENSOR_BENCH_KINDS[i % len(SENSOR_BENCH_KINDS):] + SENSOR_BENCH_KINDS[:i % len(SENSOR_BENCH_KINDS)]
             for kind in (order if i % 2 == 0 else order[::-1]):
                 switch(kind)
                 n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
@@ -318,17 +347,22 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
                 wall[kind].append(wall1 - wall0)
                 published[kind] += n1 - n0
         switch('with')
+        stalled = [kind for kind in SENSOR_BENCH_KINDS if not published[kind]]
+        if stalled:
+            raise RuntimeError(f'bench_node_sensors: the node published nothing in the states {stalled} (its '
+                               'physics thread stopped? see its log above)')
     finally:
         _close_node(node, executor, spinner, context)
     share = {kind: sum(cpu[kind]) / sum(wall[kind]) for kind in SENSOR_BENCH_KINDS}
     per_cycle = {kind: np.array(cpu[kind]) / np.array(wall[kind]) for kind in SENSOR_BENCH_KINDS}
     ratio = per_cycle['with'] / per_cycle['without'] - 1.0
-    floor_ratio = per_cycle['floor'] / per_cycle['without'] - 1.0
     return {**{f'cpu_share_{kind}': share[kind] for kind in SENSOR_BENCH_KINDS},
+            **{f'{kind}_fraction': share[kind] / share['without'] - 1.0 for kind in SENSOR_BENCH_KINDS[1:]},
+            **{f'{kind}_median': float(np.median(per_cycle[kind] / per_cycle['without'] - 1.0))
+               for kind in SENSOR_BENCH_KINDS[1:]},
             'overhead_fraction': share['with'] / share['without'] - 1.0,
             'overhead_median': float(np.median(ratio)),
             'overhead_p25': float(np.percentile(ratio, 25)), 'overhead_p75': float(np.percentile(ratio, 75)),
-            'floor_fraction': share['floor'] / share['without'] - 1.0, 'floor_median': float(np.median(floor_ratio)),
             'publish_rate_hz_with': published['with'] / sum(wall['with']),
             'window_s': window_s, 'cycles': cycles, 'foundation': foundation, 'soil_resistance': soil_resistance,
             'load_average': _load_average()}
@@ -343,6 +377,9 @@ def format_sensor_bench(r: Mapping[str, float]) -> str:
             f'(median of the cycles {100 * r["overhead_median"]:+.1f} %, quartiles {100 * r["overhead_p25"]:+.1f} / '
             f'{100 * r["overhead_p75"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published with '
             f'them\n'
+            f'  where it goes: the batch split alone {100 * r["split_fraction"]:+.1f} % (median '
+            f'{100 * r["split_median"]:+.1f} %), sampled but not published {100 * r["sampled_fraction"]:+.1f} % '
+            f'(median {100 * r["sampled_median"]:+.1f} %)\n'
             f'  the floor: the node without sensors and 430 bare publish_raw calls a second of their bytes '
             f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} % (median of the cycles '
             f'{100 * r["floor_median"]:+.1f} %)')
