@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from excavator_dynamics.dynamics.jit import njit
 from excavator_dynamics.recording.messages import NS_PER_S, MessageFactory, TfChain
+from excavator_dynamics.sensors.kernel import patch_slots
 from excavator_dynamics.sim.simulator import SNAPSHOT_NUMBERS
 
 if TYPE_CHECKING:
@@ -391,20 +391,6 @@ class _SensorBlock(NamedTuple):
     fast: tuple[int, ...]   # the indices of the samples patched
 
 
-@njit(cache=True)
-def _patch_slots(f8: np.ndarray, f8_dst: np.ndarray, values: np.ndarray, u4: np.ndarray, sec_dst: np.ndarray,
-           nsec_dst: np.ndarray, sec: int, nsec: int) -> None:
-    """``values`` (any shape, C order) into the float64 slots ``f8_dst`` of a buffer, the stamp into its
-    uint32 slots: one compiled call, where three numpy assignments cost three times as much after the physics
-    thread's sleep (docs/performance.md, the sensors)."""
-    v = values.reshape(-1)
-    for i in range(f8_dst.shape[0]):
-        f8[f8_dst[i]] = v[i]
-    for i in range(sec_dst.shape[0]):
-        u4[sec_dst[i]] = sec
-        u4[nsec_dst[i]] = nsec
-
-
 class _ImuBlock(NamedTuple):
     """An IMU array's samples of one time in one buffer: the slots of its ``values`` (2m, 3) in their order."""
 
@@ -516,8 +502,8 @@ class SensorEncoder:
         block = self._imu_blocks[array]
         if block is None:
             return self.encode(list(samples))
-        _patch_slots(block.f8, block.f8_dst, samples.values, block.u4, block.sec_dst, block.nsec_dst,
-               *divmod(samples.stamp_ns, NS_PER_S))
+        patch_slots(block.f8, block.f8_dst, samples.values, block.u4, block.sec_dst, block.nsec_dst,
+                    *divmod(samples.stamp_ns, NS_PER_S))
         return [(key, bytes(view)) for key, view in zip(block.keys, block.views, strict=True)]
 
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:

@@ -3,7 +3,8 @@ the recursive kinematics' terms, then every gyroscope's and accelerometer's erro
 model, the same operations in the same order). :func:`imu_measure` takes the accelerations; the simulator's
 path, :func:`imu_measure_dynamics`, computes them first, the forward dynamics the integrators evaluate, whose
 kinematics it then reads: one call instead of two (after a sleep of the physics thread each Python-level call
-costs tens of µs: docs/performance.md). numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
+costs tens of µs: docs/performance.md); and :func:`patch_slots`, which writes a sample time into its messages'
+bytes. numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
 from __future__ import annotations
 
 import numpy as np
@@ -117,3 +118,18 @@ def _errors_into(matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws
             if step > 0.0:
                 y = np.rint(y / step) * step
             out[k, i] = y
+
+
+@njit(cache=True)
+def patch_slots(f8: FloatArray, f8_dst: np.ndarray, values: FloatArray, u4: np.ndarray, sec_dst: np.ndarray,
+                nsec_dst: np.ndarray, sec: int, nsec: int) -> None:
+    """``values`` (any shape, C order) into the float64 slots ``f8_dst`` of a buffer, a stamp into its uint32
+    slots ``sec_dst`` and ``nsec_dst``: how the node's encoder writes an IMU sample time into its messages'
+    CDR (recording/cdr.py), in one call where three numpy assignments cost three times as much after the
+    physics thread's sleep (docs/performance.md, the sensors)."""
+    v = values.reshape(-1)
+    for i in range(f8_dst.shape[0]):
+        f8[f8_dst[i]] = v[i]
+    for i in range(sec_dst.shape[0]):
+        u4[sec_dst[i]] = sec
+        u4[nsec_dst[i]] = nsec

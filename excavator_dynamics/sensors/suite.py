@@ -98,7 +98,8 @@ class SensorSuite:
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
-        self._pending: deque[tuple[int, Sequence[Any]]] = deque()     # (release time ns, a group's samples), in release order
+        #: (release time ns, a group's samples), in release order
+        self._pending: deque[tuple[int, Sequence[Any]]] = deque()
         self.sample_count = 0
         self.dropped_count = 0
 

@@ -42,7 +42,8 @@ def job_names(resistances: Sequence[str] = SOIL_RESISTANCES, actuations: Sequenc
 #: ``excavator demo`` (rigid, the paper's resistance, force actuation, the controller) and ``excavator_sim``'s
 #: defaults (config/excavator_sim.yaml: rigid, fee, force): what ``make setup`` compiles. With the 10-DOF
 #: terms too: the forward dynamics dispatches on n at run time, so every step links both terms.
-#: Not the sensors' kernel (``sensors: false`` by default; it compiles in about a second on first use).
+#: Not the sensors' kernels (``sensors: false`` by default; they compile on first use: the sensors job took 5.9 s
+#: after the demo's terms, control and none/force jobs, 25 Dec, 4.5 s before it linked the forward dynamics).
 DEMO = [name for name in job_names(('fee', 'paper'), ('force',), FOUNDATIONS) if name != 'sensors']
 
 
@@ -98,11 +99,10 @@ def run_job(name: str) -> float:
             imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
             imus.sample(0, q, qd, qd)
             samples = imus.sample(0, q, qd, None, (model.bound_parameters, np.zeros(4), np.zeros(3)))
-            from ..recording.cdr import SensorEncoder  # the node's encoding of them (its patch)
-            from ..recording.messages import typestore
-            encoder = SensorEncoder(typestore())
-            encoder.encode(samples)
-            encoder.encode(samples)
+            from ..sensors.kernel import patch_slots  # how the node's encoder writes them into their CDR
+            slots = np.arange(samples.values.size)
+            patch_slots(np.empty(slots.size), slots, samples.values, np.empty(2, dtype=np.uint32), slots[:1],
+                        slots[1:2], 0, 0)
             model.body_poses(q)
             continue
         if name == 'control':
