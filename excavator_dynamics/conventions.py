@@ -5,7 +5,7 @@ The paper's frames and the REP 103 frames the ROS side uses are related by :data
 """
 from __future__ import annotations
 
-from typing import Any, TypeAlias
+from typing import Any, NamedTuple, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -60,3 +60,19 @@ CHAMBER_NAMES = ('slew_motor_a', 'slew_motor_b', 'boom_cylinder_a', 'boom_cylind
 
 #: R_rep_paper: components in the paper's frames -> components in REP 103 frames (x_rep = eta, y_rep = -xi).
 R_REP_PAPER = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+class SensorInputs(NamedTuple):
+    """What the sensors (excavator_dynamics.sensors) read from the simulation at a step (paper frames, SI):
+    here, where the simulator makes them without loading the sensors. Read at once: a simulator's inputs
+    (:meth:`Simulator.sensor_inputs`) are its own arrays, which its next step changes."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray | None                      # None: from ``dynamics``
+    chamber_pressures_pa: np.ndarray | None     # (4, 2): hydraulic only
+    pump_pressure_pa: float
+    cylinder_lengths_m: np.ndarray | None
+    #: what gives qdd when it is None: (the bound model parameters, the actuators (4,), the tip force (3,)),
+    #: the forward dynamics the integrators evaluate, computed in the IMUs' compiled call
+    dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None

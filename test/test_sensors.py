@@ -276,6 +276,27 @@ def test_the_imu_arrays_one_call_is_its_triads_one_by_one_and_its_state_theirs()
             copy.set_state(json.loads(json.dumps(state)))
 
 
+def test_normal_draws_in_blocks_are_one_call_a_sample_and_their_state_the_generators():
+    """The GNSS's draws (NormalDraws, a block of samples a numpy call) are those of a standard_normal call a
+    sample, its state mid-block is that generator's exactly, and draws set to it continue bit for bit."""
+    import json
+
+    from excavator_dynamics.sensors.noise import NormalDraws
+    draws = NormalDraws(np.random.Generator(np.random.PCG64(7)), 6, block=100)
+    one = np.random.Generator(np.random.PCG64(7))
+    copy = None
+    for i in range(250):                                    # more than two blocks
+        row = draws.next()
+        assert row == one.standard_normal(6).tolist()
+        if copy is not None:
+            assert copy.next() == row
+        if i == 137:
+            state = json.loads(json.dumps(draws.state()))
+            assert state == one.bit_generator.state
+            copy = NormalDraws(np.random.Generator(np.random.PCG64(0)), 6, block=100)
+            copy.set_state(state)
+
+
 @pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
 def test_the_simulators_one_call_equals_the_imus_at_the_models_accelerations(foundation):
     """The simulator's path (the accelerations and the IMUs in one compiled call, from SensorInputs.dynamics)
@@ -297,7 +318,7 @@ def test_the_simulators_one_call_equals_the_imus_at_the_models_accelerations(fou
         if i % 2:               # a digging resistance at the tip (world frame, N)
             tip_force = np.array([-2.0e4, 1.0e3, 3.0e4])
         qdd = sim.data.loaded.actuator_accelerations(x.q, x.qd, float(actuators[0]), actuators[1:], tip_force)
-        a = fused.sample(0, x.q, x.qd, None, (p, actuators, tip_force))
+        a = fused.sample_inputs(0, x._replace(dynamics=(p, actuators, tip_force)))
         b = given.sample(0, x.q, x.qd, qdd)
         np.testing.assert_array_equal(a.values, b.values)
     assert np.abs(qdd).max() > 1e-3
@@ -306,10 +327,12 @@ def test_the_simulators_one_call_equals_the_imus_at_the_models_accelerations(fou
 def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
     """SensorEncoder's patched templates are rosbags' serialization of sensor_message: IMUs, fixes with and
     without a fix, the heading, the transducers' JointState and FluidPressure; released together or alone; an
-    IMU array's sample time from its values (the node's path)."""
+    IMU array's sample times on the simulator's path, which write their messages' bytes themselves once the
+    encoder has taught the array their layout (the node's path), over more than a chunk of them."""
     pytest.importorskip('pyproj')
     from excavator_dynamics.recording.cdr import SensorEncoder
     from excavator_dynamics.recording.messages import typestore
+    from excavator_dynamics.sensors import SensorInputs
     from excavator_dynamics.sensors.transducers import HydraulicTransducers
     model = load_model()
     cfg = parse_sensors({'hydraulic': {'strokes': {'enabled': True}}}, model=model)
@@ -317,15 +340,20 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
     transducers = HydraulicTransducers(cfg.hydraulic, np.random.SeedSequence(1))
     encoder = SensorEncoder(typestore())
     q, qd, qdd = _trajectory(model)
+    dynamics = (model.bound_parameters, np.array([1.0e4, 3.0e5, -1.0e5, 5.0e4]), np.zeros(3))
     n = 0
-    for i, t in enumerate(np.arange(40) * 0.01):
+    for i, t in enumerate(np.arange(80) * 0.01):
         if i == 25:
             suite.set_fix_status('none')
         stamp = 1_000_000_000 * 7 + i * 10_000_000
-        imus = suite.imus.sample(stamp, q(t), qd(t), qdd(t))
+        imus = suite.imus.sample_inputs(stamp, SensorInputs(q(t), qd(t), None, None, 0.0, None, dynamics))
+        assert (imus.messages is None) == (i == 0)
         for s, (key, data) in zip(imus, encoder.encode(imus), strict=True):
             assert key == s.key and data == encoder.serialize(s), (key, s)
             n += 1
+        given = suite.imus.sample(stamp, q(t), qd(t), qdd(t))         # the path without messages
+        for s, (key, data) in zip(given, encoder.encode(given), strict=True):
+            assert data == encoder.serialize(s)
         samples = list(imus)
         if i % 3 == 0:
             samples += suite.gnss.sample(stamp, q(t))
@@ -335,22 +363,36 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
             for s, (key, data) in zip(block, encoder.encode(block), strict=True):
                 assert key == s.key and data == encoder.serialize(s), (key, s)
                 n += 1
-    assert n > 460 and all(v is not None for v in encoder._templates.values())
-    assert all(v is not None for v in encoder._imu_blocks.values()) and encoder._imu_blocks
+    assert n > 900 and all(v is not None for v in encoder._templates.values())
 
 
 def test_a_state_that_is_not_finite_gives_no_samples():
-    """A divergence (a NaN or an infinity in q or qd, even where the other is zero) is dropped and counted."""
+    """A divergence (a NaN or an infinity in q or qd, even where the other is zero) is dropped and counted, on
+    the IMUs' path at given accelerations and on the simulator's (the dynamics), the GNSS sampled with them;
+    no error advances: the next samples are those of a suite that never saw the divergence."""
+    pytest.importorskip('pyproj')
     from excavator_dynamics.sensors import SensorInputs
     model = load_model()
-    suite = SensorSuite(parse_sensors({'gnss': {'enabled': False}}, model=model), model, physics_rate_hz=1000.0)
     q, qd, qdd = _trajectory(model)
-    ok = SensorInputs(q(0.5), qd(0.5), qdd(0.5), None, 0.0, None)
-    assert suite.sample(0, 0, lambda: ok) == 4
-    for bad in (np.nan, np.inf, -np.inf):
-        for which in ('q', 'qd'):
-            state = {'q': q(0.5), 'qd': np.zeros(model.dof)}
-            state[which][1] = bad
-            x = SensorInputs(state['q'], state['qd'], qdd(0.5), None, 0.0, None)
-            assert suite.sample(10, 10, lambda x=x: x) == 0
-    assert suite.dropped_count == 6 and suite.sample_count == 4
+    dynamics = (model.bound_parameters, np.array([1.0e4, 3.0e5, -1.0e5, 5.0e4]), np.zeros(3))
+    paths = {'given qdd': lambda q, qd: SensorInputs(q, qd, qdd(0.5), None, 0.0, None),
+             'dynamics': lambda q, qd: SensorInputs(q, qd, None, None, 0.0, None, dynamics)}
+
+    def numbers(samples):
+        return np.hstack([np.ravel(v) for s in samples for v in s if isinstance(v, (float, np.ndarray))])
+    for make in paths.values():
+        suite, clean = (SensorSuite(parse_sensors({}, model=model), model, physics_rate_hz=1000.0) for _ in range(2))
+        ok = make(q(0.5), qd(0.5))
+        assert suite.sample(0, 0, lambda x=ok: x) == clean.sample(0, 0, lambda x=ok: x) == 4 + 3
+        for bad in (np.nan, np.inf, -np.inf):
+            for which in ('q', 'qd'):
+                state = {'q': q(0.5), 'qd': np.zeros(model.dof)}
+                state[which][1] = bad
+                x = make(state['q'], state['qd'])
+                assert suite.sample(100, 100, lambda x=x: x) == 0
+        assert suite.dropped_count == 6 and suite.sample_count == 7
+        later = make(q(0.7), qd(0.7))
+        assert suite.sample(200, 200, lambda x=later: x) == clean.sample(200, 200, lambda x=later: x) == 7
+        a, b = list(suite.release(1 << 62)), list(clean.release(1 << 62))
+        assert len(a) == len(b) == 14
+        np.testing.assert_array_equal(numbers(a), numbers(b))

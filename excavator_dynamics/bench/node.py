@@ -263,28 +263,13 @@ SENSOR_BENCH_KINDS = ('without', 'split', 'sampled', 'with', 'floor')
 
 
 class _SplitOnly:
-    """A sampler due where the sensors' is, sampling nothing: the batch split alone."""
+    """A sampler due where the sensors are, sampling nothing: the batch split alone."""
 
-    def __init__(self, sampler: Any) -> None:
-        self.due, self.next_due = sampler.due, sampler.next_due
+    def __init__(self, suite: Any) -> None:
+        self.next_due = suite.next_due
 
-    def sample(self, step: int) -> None:
-        pass
-
-    def release(self, now_ns: int) -> list:
-        return []
-
-
-class _Unpublished:
-    """The sensors' sampler, its releases dropped: sampling without publication."""
-
-    def __init__(self, sampler: Any) -> None:
-        self.due, self.next_due, self.sample, self._release = (sampler.due, sampler.next_due, sampler.sample,
-                                                               sampler.release)
-
-    def release(self, now_ns: int) -> list:
-        self._release(now_ns)
-        return []
+    def sample(self, step: int, stamp_ns: int, inputs: Any) -> int:
+        return 0
 
 
 def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: str = 'deformable',
@@ -316,17 +301,18 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
     try:
         node.step(1000)                         # warm up (numba, DDS)
         suite, core = node.sensors, node.core
-        sampler = core.sampler
         inputs = core.sim.sensor_inputs()
-        samples = [*suite.imus.sample(0, inputs.q, inputs.qd, None, inputs.dynamics), *suite.gnss.sample(0, inputs.q)]
+        samples = [*suite.imus.sample_inputs(0, inputs), *suite.gnss.sample(0, inputs.q)]
         floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
         lock = node._lock
 
-        samplers = {'with': sampler, 'split': _SplitOnly(sampler), 'sampled': _Unpublished(sampler)}
+        samplers = {'with': suite, 'split': _SplitOnly(suite), 'sampled': suite}
+        publish = node.publication.sensors
 
         def switch(kind: str) -> None:
             with lock:
-                core.sampler = node._sampler = samplers.get(kind)
+                core.sampler = samplers.get(kind)
+                node.publication.sensors = publish if kind == 'with' else lambda samples, sent=None: None
                 floor(kind == 'floor')
 
         switch('without')

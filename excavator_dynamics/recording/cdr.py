@@ -10,9 +10,11 @@ Simulator's outputs array (:data:`~excavator_dynamics.sim.simulator.SNAPSHOT_NUM
 from __future__ import annotations
 
 import copy
+import math
 import operator
 import struct
 import sys
+import weakref
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -21,7 +23,6 @@ import numpy as np
 from rosbags.interfaces import Nodetype
 
 from excavator_dynamics.recording.messages import NS_PER_S, MessageFactory, TfChain
-from excavator_dynamics.sensors.kernel import patch_slots
 from excavator_dynamics.sim.simulator import SNAPSHOT_NUMBERS
 
 if TYPE_CHECKING:
@@ -323,24 +324,25 @@ def _fix_variant(s: Any) -> tuple:
             tuple(np.asarray(s.variance_enu_m2, dtype=float).tolist()) if known else ())
 
 
-def _heading_pieces(s: Any) -> tuple[np.ndarray, ...]:
+def _heading_pieces(s: Any) -> list[float]:
     half = 0.5 * float(s.yaw_rad)
-    return (np.array([np.sin(half), np.cos(half)]),)
+    return [math.sin(half), math.cos(half)]
 
 
 #: by sample kind (excavator_dynamics.sensors, by its class's name): what decides its CDR layout and constant
 #: fields (its template: kind, topic, frame, the numbers that stay put: variances, status), and its numbers
-#: the template does not hold, as arrays in the order of :data:`_SENSOR_PATHS`
-_SENSOR_KINDS: dict[str, tuple[Callable[[Any], tuple], Callable[[Any], tuple]]] = {
+#: the template does not hold, as a list of floats in the order of :data:`_SENSOR_PATHS` (floats: a numpy
+#: call costs tens of µs after the physics thread's sleep, docs/performance.md)
+_SENSOR_KINDS: dict[str, tuple[Callable[[Any], tuple], Callable[[Any], list[float]]]] = {
     'ImuSample': (lambda s: ('ImuSample', s.key, s.frame_id, s.gyro_variance, s.accel_variance),
-                  lambda s: (s.angular_velocity_rad_s, s.linear_acceleration_m_s2)),
-    'FixSample': (_fix_variant,
-                  lambda s: (np.array([s.latitude_deg, s.longitude_deg, s.altitude_m], dtype=float),)),
+                  lambda s: [*np.ravel(s.angular_velocity_rad_s).tolist(),
+                             *np.ravel(s.linear_acceleration_m_s2).tolist()]),
+    'FixSample': (_fix_variant, lambda s: [float(s.latitude_deg), float(s.longitude_deg), float(s.altitude_m)]),
     'HeadingSample': (lambda s: ('HeadingSample', s.key, s.frame_id, float(s.variance_rad2)), _heading_pieces),
     'ArraySample': (lambda s: ('ArraySample', s.key, tuple(s.names), len(s.values)),
-                    lambda s: (np.asarray(s.values, dtype=float).reshape(-1),)),
+                    lambda s: np.asarray(s.values, dtype=float).reshape(-1).tolist()),
     'PressureSample': (lambda s: ('PressureSample', s.key, s.frame_id, float(s.variance_pa2)),
-                       lambda s: (np.array([s.pressure_pa], dtype=float),)),
+                       lambda s: [float(s.pressure_pa)]),
 }
 _VARIANT = {kind: f for kind, (f, _) in _SENSOR_KINDS.items()}
 _PIECES = {kind: f for kind, (_, f) in _SENSOR_KINDS.items()}
@@ -355,8 +357,8 @@ def _sensor_variant(sample: Any) -> tuple:
     return variant(sample)
 
 
-def _sensor_pieces(sample: Any) -> tuple[Any, ...]:
-    """The numbers of a sample its template does not hold, as arrays (:data:`_SENSOR_PATHS`' order)."""
+def _sensor_pieces(sample: Any) -> list[float]:
+    """The numbers of a sample its template does not hold (:data:`_SENSOR_PATHS`' order)."""
     return _PIECES[type(sample).__name__](sample)
 
 
@@ -391,18 +393,6 @@ class _SensorBlock(NamedTuple):
     fast: tuple[int, ...]   # the indices of the samples patched
 
 
-class _ImuBlock(NamedTuple):
-    """An IMU array's samples of one time in one buffer: the slots of its ``values`` (2m, 3) in their order."""
-
-    f8: np.ndarray
-    u4: np.ndarray
-    keys: tuple[str, ...]
-    views: tuple[memoryview, ...]   # each sample's message in the buffer
-    f8_dst: np.ndarray
-    sec_dst: np.ndarray
-    nsec_dst: np.ndarray
-
-
 class SensorEncoder:
     """Sensor samples (excavator_dynamics.sensors) -> their topics' CDR bytes, fast: rosbags serializes the
     first sample of each kind, topic and constant fields (:func:`~excavator_dynamics.recording.messages.
@@ -421,7 +411,7 @@ class SensorEncoder:
         self.ts = ts
         self._templates: dict[tuple, _SensorTemplate | None] = {}
         self._blocks: dict[tuple, _SensorBlock] = {}
-        self._imu_blocks: dict[Any, _ImuBlock | None] = {}      # by ImuArray (its frames, variances stay put)
+        self._taught: weakref.WeakSet[Any] = weakref.WeakSet()      # the ImuArrays told their messages
 
     def serialize(self, sample: Any) -> bytes:
         """rosbags' serialization of the sample's message (the slow path, and the reference)."""
@@ -445,8 +435,7 @@ class SensorEncoder:
             return None
         entry = _SensorTemplate(layout, f8, sec, nsec)
         buf = bytearray(layout.template)
-        np.frombuffer(buf, dtype='<f8', count=(layout.length - 4) // 8, offset=4)[f8] = np.concatenate(
-            [np.ravel(p) for p in _sensor_pieces(sample)]) if len(f8) else []
+        np.frombuffer(buf, dtype='<f8', count=(layout.length - 4) // 8, offset=4)[f8] = _sensor_pieces(sample)
         sec_v, nsec_v = divmod(int(sample.stamp_ns), NS_PER_S)
         u4 = np.frombuffer(buf, dtype='<u4', count=(layout.length - 4) // 4, offset=4)
         u4[sec], u4[nsec] = sec_v, nsec_v
@@ -479,38 +468,37 @@ class SensorEncoder:
             np.concatenate(f8_dst) if f8_dst else np.zeros(0, dtype=np.int64), tuple(stamp_dst), tuple(fast))
         return block
 
-    def _imu_block(self, samples: Any) -> _ImuBlock | None:
-        """The block of an IMU array's samples, its slots in the order of their ``values`` (None: a sample
-        rosbags must serialize)."""
+    def _teach(self, samples: Any) -> None:
+        """Tell an IMU array where its sample times go in its messages' bytes (``ImuArray.write_messages``),
+        once: its frames and variances stay put. Not if a message is one rosbags must serialize."""
+        array = samples.array
+        self._taught.add(array)
         listed = list(samples)
         variants = tuple(map(_sensor_variant, listed))
         block = self._blocks.get(variants) or self._block(variants, listed)
         m = len(listed)
         if len(block.fast) != m:
-            return None
+            return
+        from excavator_dynamics.sensors.imu import ImuMessages
         dst = block.f8_dst.reshape(m, 2, 3)     # per sample: angular velocity, linear acceleration
-        return _ImuBlock(block.f8, np.frombuffer(block.buf, dtype='<u4'), tuple(s.key for s in listed),
-                         tuple(block.view[a:b] for a, b in block.spans),    # type: ignore[misc]  # all fast
-                         np.ascontiguousarray(dst.transpose(1, 0, 2)).reshape(-1),
-                         np.array([sec for sec, _ in block.stamp_dst]), np.array([ns for _, ns in block.stamp_dst]))
-
-    def _encode_imus(self, samples: Any) -> list[tuple[str, bytes]]:
-        """An :class:`~excavator_dynamics.sensors.imu.ImuSamples`' CDR: its ``values`` patched in one compiled call."""
-        array = samples.array
-        if array not in self._imu_blocks:
-            self._imu_blocks[array] = self._imu_block(samples)
-        block = self._imu_blocks[array]
-        if block is None:
-            return self.encode(list(samples))
-        patch_slots(block.f8, block.f8_dst, samples.values, block.u4, block.sec_dst, block.nsec_dst,
-                    *divmod(samples.stamp_ns, NS_PER_S))
-        return [(key, bytes(view)) for key, view in zip(block.keys, block.views, strict=True)]
+        array.write_messages(ImuMessages(bytes(block.buf), np.ascontiguousarray(dst.transpose(1, 0, 2)).reshape(-1),
+                                         np.array(block.stamp_dst, dtype=np.int64).T.copy(),
+                                         block.spans))  # type: ignore[arg-type]  # all fast
 
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
-        """``[(topic key, CDR bytes)]`` of samples released together, in their order (an IMU array's
-        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time: from its values directly)."""
+        """``[(topic key, CDR bytes)]`` of samples released together, in their order. An IMU array's
+        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time: its ``messages``, which the
+        sampling wrote (the first one teaches the array their layout, ``_teach``)."""
         if type(samples).__name__ == 'ImuSamples':
-            return self._encode_imus(samples)
+            views = samples.messages
+            if views is not None:
+                out = []
+                for key, view in zip(samples.array.keys, views, strict=True):
+                    out.append((key, bytes(view)))
+                return out
+            if samples.array not in self._taught:
+                self._teach(samples)
+            samples = list(samples)
         if not samples:
             return []
         variants = tuple(map(_sensor_variant, samples))
@@ -520,7 +508,10 @@ class SensorEncoder:
         fast = [samples[i] for i in block.fast] if len(block.fast) < len(samples) else samples
         if fast:
             pieces = _PIECES
-            block.f8[block.f8_dst] = np.concatenate([p for s in fast for p in pieces[type(s).__name__](s)])
+            values: list[float] = []
+            for s in fast:
+                values += pieces[type(s).__name__](s)
+            block.f8[block.f8_dst] = values
             u4 = block.u4
             for s, (sec_at, nsec_at) in zip(fast, block.stamp_dst, strict=True):
                 u4[sec_at], u4[nsec_at] = divmod(s.stamp_ns, NS_PER_S)

@@ -7,6 +7,7 @@ transforms robot_state_publisher would compute from the URDF. Serialization to C
 """
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -303,7 +304,7 @@ def sensor_message(ts: Typestore, sample: Any) -> Any:
     if kind == 'HeadingSample':
         half = 0.5 * float(sample.yaw_rad)
         return t['sensor_msgs/msg/Imu'](
-            header=header, orientation=quat(x=0.0, y=0.0, z=float(np.sin(half)), w=float(np.cos(half))),
+            header=header, orientation=quat(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half)),
             orientation_covariance=f8([UNMEASURED_VARIANCE, 0, 0, 0, UNMEASURED_VARIANCE, 0, 0, 0,
                                        float(sample.variance_rad2)]),
             angular_velocity=vec(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=unset.copy(),

@@ -51,7 +51,6 @@ from excavator_dynamics.ros.shutdown import signals_deferred
 from excavator_dynamics.ros.tf_publisher import make_tf_publisher
 from excavator_dynamics.sim.command_policy import CommandPolicy
 from excavator_dynamics.sim.pacing import PacingLoop, batch_steps
-from excavator_dynamics.sim.sensing import attach_sensors
 from excavator_dynamics.sim.stepping import SteppedSimulation
 
 #: After this long in the constructor (s), the node says once that it is compiling its kernels.
@@ -147,7 +146,7 @@ class ExcavatorSimNode(Node):
         """The physics thread's pacing loop (its lateness record, its achieved real-time factor)."""
         self.pacing.paused = bool(p['start_paused'])
         self._physics = PhysicsThread(self.pacing.run, self.pacing.wake, self._on_physics_failure)
-        self._sampler = None if self.sensors is None else attach_sensors(self.sensors, self.core)
+        self.core.sampler = self.sensors        # sampled at its steps, released at the publications
         self._run_time = prm.RunTime(core=self.core, pacing=self.pacing, policy=self.policy, inbox=self.inbox,
                                      settings=self.settings, rate_hz=float(self._rate), sensors=self.sensors)
         self.requested_steps = 0
@@ -541,12 +540,11 @@ class ExcavatorSimNode(Node):
         recorder = self.recording.recorder
         if recorder is not None:
             recorder.write(t, snap)
-        if self._sampler is not None:
-            samples = self._sampler.release(t)
-            if samples:
-                def record(key: str, data: bytes) -> None:
-                    recorder.record_cdr(key, tp.BY_KEY[key].msgtype, t, data)
-                self.publication.sensors(samples, None if recorder is None else record)
+        sensors = self.sensors
+        if sensors is not None and sensors.next_release_ns <= t:       # a sample is due (one int compared)
+            def record(key: str, data: bytes) -> None:
+                recorder.record_cdr(key, tp.BY_KEY[key].msgtype, t, data)
+            self.publication.sensors(sensors.release(t), None if recorder is None else record)
 
     def _publish_terrain(self) -> None:
         """The soil model's terrain surface as a PointCloud2 in ``odom`` (REP 103), if there is a soil model."""

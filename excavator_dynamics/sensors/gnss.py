@@ -15,7 +15,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..conventions import R_REP_PAPER
+from ..dynamics.kernel import workspace_size
 from .config import GnssConfig
+from .kernel import antenna_enu
+from .noise import NormalDraws
 
 #: sensor_msgs/NavSatStatus values, by fix status (fix and float are both carrier-phase: GBAS; none: no fix)
 STATUS_CODE = {'fix': 2, 'float': 2, 'none': -1}
@@ -69,7 +72,12 @@ class GnssReceiver:
         base = np.asarray(config.antennas[1][1] - config.antennas[0][1], dtype=float)
         self.baseline_yaw = math.atan2(base[1], base[0])            # in the platform link frame
         self.baseline_m = float(np.hypot(base[0], base[1]))
-        (self._rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
+        (rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
+        self._draws = NormalDraws(rng, 6)      # both antennas' east, north, up
+        self._kinematics = model.kinematics_arguments
+        self._ws = np.empty(workspace_size(model.dof))
+        self._qd = np.zeros(model.dof)          # the kinematics' speeds: the positions need none
+        self._enu = np.empty((len(self.points), 3))
         self.fix_status = fix_status
         #: the fixes' ENU variance diagonal by fix status (read-only: every fix of a status shares it)
         self._variance = {status: np.array([h, h, v]) ** 2 for status, (h, v) in config.sigma_m.items()}
@@ -81,14 +89,20 @@ class GnssReceiver:
             raise ValueError(f'gnss fix status must be one of {", ".join(STATUS_CODE)}, got {status!r}')
         self.fix_status = status
 
-    def antenna_enu(self, q: np.ndarray) -> np.ndarray:
-        """(2, 3) the antennas' phase centres in the datum's ENU (m)."""
-        pose = self.model.body_poses(q)[1]
-        world = pose.origin_m + self.points @ pose.rotation.T
-        return world @ self.enu_from_paper.T
+    def antenna_enu(self, q: np.ndarray) -> np.ndarray | None:
+        """(2, 3) the antennas' phase centres in the datum's ENU (m), in one compiled call
+        (:func:`.kernel.antenna_enu`); None if q is not finite. The receiver's own array: read it at once."""
+        mode, ell, ell_c, axes = self._kinematics
+        if not antenna_enu(np.ascontiguousarray(q, dtype=float), self._qd, mode, ell, ell_c, axes, self._ws,
+                           self.points, self.enu_from_paper, self._enu):
+            return None
+        return self._enu
 
-    def sample(self, stamp_ns: int, q: np.ndarray) -> list:
+    def sample(self, stamp_ns: int, q: np.ndarray) -> list | None:
+        """The fixes of both antennas and the heading at ``q`` (None if q is not finite)."""
         enu = self.antenna_enu(q)
+        if enu is None:
+            return None
         status = self.fix_status
         d = self.config
         if status == 'none':
@@ -97,7 +111,7 @@ class GnssReceiver:
                     for k, f in zip(self.keys, self.frames, strict=True)]     # no fix: no heading either
         h, v = d.sigma_m[status]
         # in floats: each numpy call costs tens of µs after the physics thread's sleep (docs/performance.md)
-        draws = self._rng.standard_normal(6).tolist() if d.noise else [0.0] * 6
+        draws = self._draws.next() if d.noise else [0.0] * 6
         to_geodetic, variance, code = self._to_geodetic, self._variance[status], STATUS_CODE[status]
         measured = [(e + draws[3 * i] * h, n + draws[3 * i + 1] * h, u + draws[3 * i + 2] * v)
                     for i, (e, n, u) in enumerate(enu.tolist())]
@@ -111,8 +125,8 @@ class GnssReceiver:
         return out
 
     def state(self) -> dict:
-        return {'rng': self._rng.bit_generator.state, 'fix_status': self.fix_status}
+        return {'rng': self._draws.state(), 'fix_status': self.fix_status}
 
     def set_state(self, state: dict) -> None:
-        self._rng.bit_generator.state = state['rng']
+        self._draws.set_state(state['rng'])
         self.fix_status = state['fix_status']

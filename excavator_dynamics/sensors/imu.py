@@ -18,11 +18,16 @@ from typing import NamedTuple, overload
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER
+from ..conventions import R_REP_PAPER, SensorInputs
 from ..dynamics.kernel import workspace_size
 from .config import ImuConfig, ImuMount
 from .kernel import imu_measure, imu_measure_dynamics
 from .noise import TriadBank, TriadErrors
+
+_OUT_CHUNK = 64         # samples' values allocated at once
+_NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
+_NO_SLOTS = np.zeros(0, dtype=np.int64)
+_NO_STAMPS = np.zeros((2, 0), dtype=np.int64)
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -46,16 +51,28 @@ class ImuSample(NamedTuple):
     accel_variance: float
 
 
+class ImuMessages(NamedTuple):
+    """Where an :class:`ImuArray`'s sample time goes in its m messages' bytes, laid out in one buffer (what
+    an encoder learned of them: :class:`~excavator_dynamics.recording.cdr.SensorEncoder`)."""
+
+    template: bytes             # the m messages, each at its span; a length that is a multiple of 8
+    f8_dst: np.ndarray          # (6m,) the float64 slots of the values (2m, 3), in C order
+    stamp_dst: np.ndarray       # (2, m) the uint32 slots of each message's stamp: seconds, nanoseconds
+    spans: tuple[tuple[int, int], ...]      # each message's bytes (start, end) in the buffer
+
+
 class ImuSamples(Sequence[ImuSample]):
     """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
     (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
-    wrote. The node's publication encodes ``values`` straight into the topics' CDR
-    (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`), without making the m samples."""
+    wrote; on the simulator's path of an array that knows its messages (:meth:`ImuArray.write_messages`),
+    ``messages``: each IMU's message bytes (CDR), which that call wrote too, as memoryviews (else None). The
+    node's publication sends those, without making the m samples."""
 
-    __slots__ = ('array', 'stamp_ns', 'values')
+    __slots__ = ('array', 'messages', 'stamp_ns', 'values')
 
-    def __init__(self, array: ImuArray, stamp_ns: int, values: np.ndarray) -> None:
-        self.array, self.stamp_ns, self.values = array, stamp_ns, values
+    def __init__(self, array: ImuArray, stamp_ns: int, values: np.ndarray,
+                 messages: tuple[memoryview, ...] | None = None) -> None:
+        self.array, self.stamp_ns, self.values, self.messages = array, stamp_ns, values, messages
 
     def __len__(self) -> int:
         return len(self.array.keys)
@@ -113,6 +130,36 @@ class ImuArray:
         self._kinematics = model.kinematics_arguments
         self._ws = np.empty(workspace_size(model.dof))
         self._qdd = np.empty(model.dof)         # the accelerations of the dynamics path (scratch)
+        self._outs: list[np.ndarray] = []       # the next samples' (2m, 3) values: views of one allocation
+        self._messages: ImuMessages | None = None
+        #: the next sample times' places in their messages' bytes: (float64 buffer, its offset, the views)
+        self._rows: list[tuple[np.ndarray, int, tuple[memoryview, ...] | None]] = []
+
+    def write_messages(self, messages: ImuMessages | None) -> None:
+        """From now on, write each sample time of the simulator's path (:meth:`sample_inputs`) into a copy of
+        ``messages``' template as well, in the same compiled call (:attr:`ImuSamples.messages`); None: no more."""
+        self._messages = messages
+        self._rows = []
+
+    def _next_out(self) -> np.ndarray:
+        """A fresh (2m, 3) array for a sample's values: one of a chunk allocated at once (never reused, so a
+        sample's values stay its own), a list's pop where a np.empty costs 15 µs after the physics thread's
+        sleep (docs/performance.md)."""
+        outs = self._outs
+        if not outs:
+            outs = self._outs = list(np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3)))
+        return outs.pop()
+
+    def _next_rows(self) -> list[tuple[np.ndarray, int, tuple[memoryview, ...] | None]]:
+        """A chunk of places for the next sample times' messages (:meth:`write_messages`; none without)."""
+        msg = self._messages
+        if msg is None:
+            return [(_NO_BYTES, 0, None)] * _OUT_CHUNK
+        n = len(msg.template)
+        buf = bytearray(msg.template * _OUT_CHUNK)
+        f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
+        return [(f8, i * n // 8, tuple(view[i * n + a:i * n + b] for a, b in msg.spans))
+                for i in reversed(range(_OUT_CHUNK))]
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -123,41 +170,63 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
-    def _measure(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, errors: bool) -> np.ndarray:
+    def _measure(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, errors: bool) -> np.ndarray | None:
         """(2m, 3): the rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame, with the
-        errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included)."""
-        out = np.empty((2 * len(self.mounts), 3))
+        errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included); None if
+        the state is not finite."""
+        out = self._next_out()
         bank = self.bank
         f8 = np.ascontiguousarray
         mode, ell, ell_c, axes = self._kinematics
-        imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), mode, ell, ell_c, axes, self._ws,
-                    self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
-                    bank.next_draws() if errors else bank.no_draws, errors, out)
-        return out
+        draws, row = bank.next_draws() if errors else (bank.no_draws, 0)
+        ok = imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), mode, ell, ell_c, axes,
+                         self._ws, self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
+                         draws, row, errors, out)
+        if not ok and errors:
+            bank.unused()
+        return out if ok else None
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
         both = self._measure(q, qd, qdd, False)
+        if both is None:
+            raise ValueError('ImuArray.ideal: the state (q, qd, qdd) is not finite')
         m = len(self.mounts)
         return both[:m], both[m:]
 
-    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray | None,
-               dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> ImuSamples:
-        """Every IMU's measurement at the state (q, qd, qdd), stamped ``stamp_ns``: their errors advance.
+    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> ImuSamples | None:
+        """Every IMU's measurement at the state (q, qd, qdd), stamped ``stamp_ns``: their errors advance (None,
+        and nothing advanced, if the state is not finite)."""
+        values = self._measure(q, qd, qdd, True)
+        return None if values is None else ImuSamples(self, stamp_ns, values)
 
-        With ``qdd`` None, ``dynamics`` = (the bound model parameters, the actuators (4,), the tip force (3,),
-        as :attr:`SensorInputs.dynamics`) gives the accelerations, in the same compiled call
-        (:func:`.kernel.imu_measure_dynamics`): the simulator's path. Float64, C-contiguous arrays there."""
-        if qdd is not None:
-            return ImuSamples(self, stamp_ns, self._measure(q, qd, qdd, True))
-        if dynamics is None:
-            raise ValueError('ImuArray.sample: give qdd or the dynamics (parameters, actuators, tip force)')
-        out = np.empty((2 * len(self.mounts), 3))
+    def sample_inputs(self, stamp_ns: int, x: SensorInputs) -> ImuSamples | None:
+        """:meth:`sample` at a simulation's inputs: at ``x.qdd``, or, with it None, at the accelerations of
+        ``x.dynamics`` (the bound model parameters, the actuators (4,), the tip force (3,)) in the same
+        compiled call (:func:`.kernel.imu_measure_dynamics`): the simulator's path (float64, C-contiguous
+        arrays), the suite's call, in as few Python calls as it takes (docs/performance.md)."""
+        if x.qdd is not None:
+            return self.sample(stamp_ns, x.q, x.qd, x.qdd)
+        if x.dynamics is None:
+            raise ValueError('ImuArray.sample_inputs: the inputs carry neither qdd nor the dynamics')
+        outs, rows = self._outs, self._rows
+        out = outs.pop() if outs else self._next_out()
+        if not rows:
+            rows = self._rows = self._next_rows()
+        cdr, offset, views = rows.pop()
+        msg = self._messages
+        f8_dst, stamp_dst = (_NO_SLOTS, _NO_STAMPS) if msg is None else (msg.f8_dst, msg.stamp_dst)
         bank = self.bank
-        p, actuators, tip_force = dynamics
-        imu_measure_dynamics(p, q, qd, actuators, tip_force, self._ws, self.bodies, self._r, self._r_sb, self._g,
-                             bank.matrix, bank.consts, bank.bias, bank.next_draws(), out, self._qdd)
-        return ImuSamples(self, stamp_ns, out)
+        draws, row = bank.next_draws()
+        p, actuators, tip_force = x.dynamics
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        if not imu_measure_dynamics(p, x.q, x.qd, actuators, tip_force, self._ws, self.bodies, self._r, self._r_sb,
+                                    self._g, bank.matrix, bank.consts, bank.bias, draws, row, out, self._qdd,
+                                    cdr, f8_dst, stamp_dst, offset, sec, nsec):
+            bank.unused()
+            rows.append((cdr, offset, views))
+            return None
+        return ImuSamples(self, stamp_ns, out, views)
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

@@ -1,10 +1,12 @@
-"""The IMU array's one compiled call a sample time: every IMU's ideal angular rate and specific force from
-the recursive kinematics' terms, then every gyroscope's and accelerometer's errors (:class:`~.noise.TriadBank`'s
-model, the same operations in the same order). :func:`imu_measure` takes the accelerations; the simulator's
-path, :func:`imu_measure_dynamics`, computes them first, the forward dynamics the integrators evaluate, whose
-kinematics it then reads: one call instead of two (after a sleep of the physics thread each Python-level call
-costs tens of µs: docs/performance.md); and :func:`patch_slots`, which writes a sample time into its messages'
-bytes. numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
+"""The sensors' compiled calls, one a sample time. The IMU array's: every IMU's ideal angular rate and specific
+force from the recursive kinematics' terms, then every gyroscope's and accelerometer's errors
+(:class:`~.noise.TriadBank`'s model, the same operations in the same order). :func:`imu_measure` takes the
+accelerations; the simulator's path, :func:`imu_measure_dynamics`, computes them first, the forward dynamics
+the integrators evaluate, whose kinematics it then reads, and writes the values into their messages' bytes:
+one call instead of three (after a sleep of the physics
+thread each Python-level call costs tens of µs: docs/performance.md). :func:`antenna_enu`: the GNSS antennas'
+positions. These check that the state they read is finite (a divergence gives no samples). numba, compiled
+by ``excavator warm``'s ``sensors`` job; no ROS import."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,7 +24,7 @@ CONST_COLUMNS = 10
 def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray,
                 axes: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
                 gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws: FloatArray,
-                errors: bool, out: FloatArray) -> None:
+                row: int, errors: bool, out: FloatArray) -> bool:
     """m IMUs' measurements into ``out`` (2m, 3): rows 0..m-1 the angular rates, m..2m-1 the specific forces,
     each in its sensor frame.
 
@@ -31,28 +33,77 @@ def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: 
     :meth:`ExcavatorModel.point_motions` has them, and ``qdd``; IMU j on body ``bodies[j]`` at ``r[j]`` from
     the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega (omega . r) - r |omega|^2 +
     g (R_WB's last row). With ``errors``, each row's triad (``matrix``, ``consts``: :data:`TURN_ON` ...,
-    ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases, advanced in place; ``draws`` (3, 2m, 3):
-    this sample's standard normal draws of the drive, the walk and the white noise): y = M x + turn-on +
+    ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases, advanced in place; ``draws[row]``
+    (3, 2m, 3): this sample's standard normal draws of the drive, the walk and the white noise, in a block of
+    :meth:`~.noise.TriadBank.next_draws`): y = M x + turn-on +
     biases + white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded.
+    False, with nothing measured or advanced, if q, qd or qdd is not finite (a divergence).
     """
+    if not (_finite(q) and _finite(qd) and _finite(qdd)):
+        return False
     _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
     _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
     if errors:
-        _errors_into(matrix, consts, bias, draws, out)
+        _errors_into(matrix, consts, bias, draws[row], out)
+    return True
 
 
 @njit(cache=True)
 def imu_measure_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray,
                          tip_force: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
                          gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray,
-                         draws: FloatArray, out: FloatArray, qdd: FloatArray) -> None:
+                         draws: FloatArray, row: int, out: FloatArray, qdd: FloatArray, cdr: FloatArray,
+                         f8_dst: np.ndarray, stamp_dst: np.ndarray, offset: int, sec: int, nsec: int) -> bool:
     """:func:`imu_measure` with errors at the accelerations of the dynamics: qdd (into ``qdd``) from the bound
     model ``p``, the actuators (slew torque, three cylinder forces) and the tip force held, as the
     integrators' right-hand side has it (``dynamics.bound.actuator_accelerations``); the kinematics are those
-    its evaluation left in ``ws``."""
+    its evaluation left in ``ws``. The values ``out`` also go into the messages' bytes: the float64 buffer
+    ``cdr`` at ``offset`` + its slots ``f8_dst`` (C order of ``out``), the stamp (``sec``, ``nsec``) at its
+    uint32 slots ``stamp_dst`` (2, m) (an empty ``cdr``: none). False, with nothing measured or advanced, if
+    q or qd is not finite."""
+    if not (_finite(q) and _finite(qd)):
+        return False
     _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd)
     _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
-    _errors_into(matrix, consts, bias, draws, out)
+    _errors_into(matrix, consts, bias, draws[row], out)
+    if cdr.shape[0]:
+        values = out.reshape(-1)
+        for i in range(f8_dst.shape[0]):
+            cdr[offset + f8_dst[i]] = values[i]
+        u4 = cdr.view(np.uint32)
+        for j in range(stamp_dst.shape[1]):
+            u4[2 * offset + stamp_dst[0, j]] = sec
+            u4[2 * offset + stamp_dst[1, j]] = nsec
+    return True
+
+
+@njit(cache=True)
+def antenna_enu(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
+                ws: FloatArray, points: FloatArray, enu_from_paper: FloatArray, out: FloatArray) -> bool:
+    """The GNSS antennas' phase centres in the datum's ENU into ``out`` (a, 3): ``points`` (a, 3) in the
+    platform's frame, placed by its pose from the recursive kinematics (O1 and R_W1, as
+    :meth:`ExcavatorModel.body_poses`), turned by ``enu_from_paper``. False if q is not finite."""
+    if not _finite(q):
+        return False
+    _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
+    rot = ws[9:18].reshape((3, 3))          # body 1's rotation and origin in _kin_views' layout
+    origin = ws[93:96]
+    world = np.empty(3)
+    for j in range(points.shape[0]):
+        for i in range(3):
+            world[i] = origin[i] + rot[i, 0] * points[j, 0] + rot[i, 1] * points[j, 1] + rot[i, 2] * points[j, 2]
+        for i in range(3):
+            e = enu_from_paper
+            out[j, i] = e[i, 0] * world[0] + e[i, 1] * world[1] + e[i, 2] * world[2]
+    return True
+
+
+@njit(cache=True, inline='always')
+def _finite(x: FloatArray) -> bool:
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
 
 
 @njit(cache=True, inline='always')
@@ -118,18 +169,3 @@ def _errors_into(matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws
             if step > 0.0:
                 y = np.rint(y / step) * step
             out[k, i] = y
-
-
-@njit(cache=True)
-def patch_slots(f8: FloatArray, f8_dst: np.ndarray, values: FloatArray, u4: np.ndarray, sec_dst: np.ndarray,
-                nsec_dst: np.ndarray, sec: int, nsec: int) -> None:
-    """``values`` (any shape, C order) into the float64 slots ``f8_dst`` of a buffer, a stamp into its uint32
-    slots ``sec_dst`` and ``nsec_dst``: how the node's encoder writes an IMU sample time into its messages'
-    CDR (recording/cdr.py), in one call where three numpy assignments cost three times as much after the
-    physics thread's sleep (docs/performance.md, the sensors)."""
-    v = values.reshape(-1)
-    for i in range(f8_dst.shape[0]):
-        f8[f8_dst[i]] = v[i]
-    for i in range(sec_dst.shape[0]):
-        u4[sec_dst[i]] = sec
-        u4[nsec_dst[i]] = nsec

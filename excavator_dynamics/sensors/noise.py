@@ -140,6 +140,49 @@ class TransducerErrors:
         self._rng.bit_generator.state = state['rng']
 
 
+def redrawn_state(state: Any, shape: tuple[int, ...]) -> Any:
+    """A PCG64 bit generator's ``state`` after ``standard_normal(shape)`` from it: where a block of draws
+    drawn from ``state`` stands after the samples of ``shape`` (a block's draws are those of one call a
+    sample: ``standard_normal`` keeps no state beside the bit generator's)."""
+    bits = np.random.PCG64()
+    bits.state = state
+    np.random.Generator(bits).standard_normal(shape)
+    return bits.state
+
+
+class NormalDraws:
+    """One generator's standard normal draws, ``size`` floats a sample, drawn ``block`` samples at a time (one
+    numpy call a block, where one a sample costs tens of µs after the physics thread's sleep:
+    docs/performance.md); the same numbers as a call a sample. :meth:`state` is the generator's state at the
+    samples taken, as if each had been drawn alone."""
+
+    def __init__(self, rng: np.random.Generator, size: int, *, block: int = 100) -> None:
+        self._rng, self.size, self.block = rng, int(size), int(block)
+        self._rows: list[list[float]] = []
+        self._used = 0
+        self._block_state: Any = None      # the generator's state when the block was drawn
+
+    def next(self) -> list[float]:
+        """The next sample's ``size`` draws, as floats."""
+        used = self._used
+        if used == len(self._rows):
+            self._block_state = self._rng.bit_generator.state
+            self._rows = self._rng.standard_normal((self.block, self.size)).tolist()
+            used = 0
+        self._used = used + 1
+        return self._rows[used]
+
+    def state(self) -> Any:
+        """The bit generator's state (JSON-able) at the samples taken."""
+        if not self._rows:
+            return self._rng.bit_generator.state
+        return redrawn_state(self._block_state, (self._used, self.size))
+
+    def set_state(self, state: Any) -> None:
+        self._rng.bit_generator.state = state
+        self._rows, self._used = [], 0
+
+
 class TriadBank:
     """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) as arrays, for one compiled
     call of them all a sample (:func:`excavator_dynamics.sensors.kernel.imu_measure`, the same model as
@@ -178,8 +221,9 @@ class TriadBank:
         self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
         self._noisy = bool(self.noise.any())
         self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
-        self._used = 0
-        self.no_draws = np.zeros((3, len(t), 3))
+        self._used = self._drawn = 0
+        #: (1, 3, m, 3): the draws of a sample without noise
+        self.no_draws = np.zeros((1, 3, len(t), 3))
         self._block_states: list[list[Any]] = []       # each generator's state when the block was drawn
 
     @property
@@ -190,36 +234,35 @@ class TriadBank:
     def bias_rw(self) -> np.ndarray:
         return self.bias[1]
 
-    def next_draws(self) -> np.ndarray:
-        """(3, m, 3): the next sample's standard normal draws (drive, walk, white noise), zeros without noise."""
+    def next_draws(self) -> tuple[np.ndarray, int]:
+        """The next sample's standard normal draws (drive, walk, white noise) as (a block (samples, 3, m, 3),
+        the sample's row in it), what the IMU kernels index themselves (zeros without noise)."""
         if not self._noisy:
-            return self.no_draws
-        if self._used == len(self._blocks):
+            return self.no_draws, 0
+        used = self._used
+        if used == self._drawn:
             self._draw()
-        self._used += 1
-        return self._blocks[self._used - 1]
+            used = 0
+        self._used = used + 1
+        return self._blocks, used
+
+    def unused(self) -> None:
+        """Give the last :meth:`next_draws` back (its sample was not taken: the next sample gets them)."""
+        if self._noisy:
+            self._used -= 1
 
     def _draw(self) -> None:
         self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
         n = self.block
         draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
         self._blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
-        self._used = 0
+        self._used, self._drawn = 0, n
 
     def _generator_states(self) -> list[list[Any]]:
         """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
         if not len(self._blocks):
             return [[g.bit_generator.state for g in kind] for kind in self._rngs]
-        out: list[list[Any]] = []
-        for kind in self._block_states:
-            states: list[Any] = []
-            for state in kind:
-                bits = np.random.PCG64()
-                bits.state = state
-                np.random.Generator(bits).standard_normal((self._used, 3))
-                states.append(bits.state)
-            out.append(states)
-        return out
+        return [[redrawn_state(state, (self._used, 3)) for state in kind] for kind in self._block_states]
 
     def state(self) -> list[dict]:
         """Each triad's :meth:`TriadErrors.state` (JSON-able), in the bank's order."""
@@ -234,4 +277,4 @@ class TriadBank:
         self.bias[0] = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
         self.bias[1] = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
         self._blocks = np.zeros((0, 3, len(self.triads), 3))
-        self._used = 0
+        self._used = self._drawn = 0

@@ -3,8 +3,9 @@
 Each group (the IMUs, the GNSS receiver, the hydraulic transducers) samples every ``period`` physics steps
 (its ``rate_hz`` in whole steps of the physics rate) at the state of that step, stamped with that step's sim
 time; a sample is released ``latency_s`` later (:meth:`release` at a publication hands out those due).
-The caller steps the simulation to each :meth:`next_due` step (``SteppedSimulation`` splits its batches
-there) and calls :meth:`sample` with the state's inputs. Deterministic: one seed, the same values; the
+The caller steps the simulation to each :meth:`next_due` step (the node's ``SteppedSimulation`` splits its
+batches there) and calls :meth:`sample` with the state's inputs; a publication at or after
+:attr:`next_release_ns` takes the samples due (:meth:`release`). Deterministic: one seed, the same values; the
 suite's whole random state is :meth:`state` (JSON-able) and :meth:`set_state`.
 """
 from __future__ import annotations
@@ -17,25 +18,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..config import ConfigError
+from ..conventions import SensorInputs
 from .config import SensorConfig
 from .gnss import GnssReceiver
 from .imu import ImuArray
 from .transducers import HydraulicTransducers
 
-
-class SensorInputs(NamedTuple):
-    """What the sensors read from the simulation at a step (paper frames, SI). Read at once: a simulator's
-    inputs (:meth:`Simulator.sensor_inputs`) are its own arrays, which its next step changes."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray | None                      # None: from ``dynamics``
-    chamber_pressures_pa: np.ndarray | None     # (4, 2): hydraulic only
-    pump_pressure_pa: float
-    cylinder_lengths_m: np.ndarray | None
-    #: what gives qdd when it is None: (the bound model parameters, the actuators (4,), the tip force (3,)),
-    #: the forward dynamics the integrators evaluate, computed in the IMUs' compiled call
-    dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+_NEVER = 1 << 62        # a step or a time that never comes
 
 
 def period_steps(rate_hz: float, physics_rate_hz: float, field: str) -> int:
@@ -52,7 +41,7 @@ class _Group(NamedTuple):
     name: str
     period: int
     latency_ns: int
-    sample: Callable[[int, SensorInputs], Sequence[Any]]
+    sample: Callable[[int, SensorInputs], Sequence[Any] | None]       # None: the state is not finite
 
 
 class SensorSuite:
@@ -77,11 +66,10 @@ class SensorSuite:
         groups = []
         c = config
         if c.imu.enabled and c.imu.mounts:
-            imus = self.imus = ImuArray(c.imu, model, imu_seed)
+            self.imus = imus = ImuArray(c.imu, model, imu_seed)
             groups.append(_Group('imu', period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
-                                 round(c.imu.latency_s * 1e9),
-                                 lambda t, x: imus.sample(t, x.q, x.qd, x.qdd, x.dynamics)))
+                                 round(c.imu.latency_s * 1e9), imus.sample_inputs))
         if c.gnss.enabled:
             gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
             groups.append(_Group('gnss', period_steps(c.gnss.rate_hz, physics_rate_hz,
@@ -90,16 +78,21 @@ class SensorSuite:
         if c.hydraulic.enabled and hydraulic:
             transducers = self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
 
-            def sample_hydraulic(t: int, x: SensorInputs) -> list[Any]:
+            def sample_hydraulic(t: int, x: SensorInputs) -> list[Any] | None:
                 if x.chamber_pressures_pa is None or x.cylinder_lengths_m is None:
                     raise ValueError('hydraulic sensors: the inputs carry no chamber pressures or cylinder lengths')
+                if not math.isfinite(x.q @ x.qd + x.chamber_pressures_pa.sum() + x.pump_pressure_pa):
+                    return None
                 return transducers.sample(t, x.chamber_pressures_pa, x.pump_pressure_pa, x.cylinder_lengths_m)
             groups.append(_Group('hydraulic', period_steps(c.hydraulic.rate_hz, physics_rate_hz,
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
+        self._periods = tuple(g.period for g in self.groups)
         #: (release time ns, a group's samples), in release order
         self._pending: deque[tuple[int, Sequence[Any]]] = deque()
+        #: the first pending sample's release time ns (a large number if none): a publication checks it alone
+        self.next_release_ns = _NEVER
         self.sample_count = 0
         self.dropped_count = 0
 
@@ -134,29 +127,42 @@ class SensorSuite:
 
     def next_due(self, step: int) -> int:
         """The first step after ``step`` at which a group samples (a large number if none ever does)."""
-        return min((step // g.period + 1) * g.period for g in self.groups) if self.groups else 1 << 62
+        best = _NEVER
+        for period in self._periods:        # a loop: a generator's min costs twice as much after a sleep
+            nxt = (step // period + 1) * period
+            if nxt < best:
+                best = nxt
+        return best
 
     def sample(self, step: int, stamp_ns: int, inputs: Callable[[], SensorInputs]) -> int:
         """Sample the groups due at ``step`` (``inputs()`` is called once, if any is); returns how many
-        samples were taken. A state that is not finite (a divergence) gives none."""
-        due = [g for g in self.groups if step % g.period == 0]
-        if not due:
-            return 0
-        x = inputs()
-        if not math.isfinite(x.q @ x.qd):       # a NaN or an infinity in either (inf * 0 is NaN): a divergence
-            self.dropped_count += 1
-            return 0
+        samples were taken. A state that is not finite (a divergence) gives none: a group's sample is None
+        then (each checks what it reads, in its compiled call)."""
+        x = None
         n = 0
         pending = self._pending
+        mark = len(pending)
         unordered = False
-        for g in due:
-            release = stamp_ns + g.latency_ns
-            unordered = unordered or bool(pending and pending[-1][0] > release)
+        for g in self.groups:
+            if step % g.period:
+                continue
+            if x is None:
+                x = inputs()
             samples = g.sample(stamp_ns, x)
+            if samples is None:                     # not finite: none of this step's samples
+                while len(pending) > mark:
+                    pending.pop()
+                self.dropped_count += 1
+                return 0
+            release = stamp_ns + g.latency_ns
+            if pending and pending[-1][0] > release:
+                unordered = True
             pending.append((release, samples))          # a group's samples leave together
             n += len(samples)
         if unordered:           # a stable sort: samples released at the same time keep their order
-            self._pending = deque(sorted(pending, key=lambda item: item[0]))
+            self._pending = pending = deque(sorted(pending, key=lambda item: item[0]))
+        if pending:
+            self.next_release_ns = pending[0][0]
         self.sample_count += n
         return n
 
@@ -167,11 +173,12 @@ class SensorSuite:
         if not pending or pending[0][0] > now_ns:
             return []
         first = pending.popleft()[1]
-        if not pending or pending[0][0] > now_ns:
-            return first
-        out = list(first)
-        while pending and pending[0][0] <= now_ns:
-            out.extend(pending.popleft()[1])
+        out: Sequence[Any] = first
+        if pending and pending[0][0] <= now_ns:
+            out = list(first)
+            while pending and pending[0][0] <= now_ns:
+                out.extend(pending.popleft()[1])
+        self.next_release_ns = pending[0][0] if pending else _NEVER
         return out
 
     def set_fix_status(self, status: str) -> None:

@@ -6,20 +6,17 @@ that the same commands at the same steps give the same states to the last bit.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray
+from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray, SensorInputs
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel, ModelData
 from ..dynamics.packing import unpack
 from ..dynamics.views import keep_alive, unowned, window
 from ..hydraulics import HydraulicCircuit, HydraulicParameters, parse_hydraulics, require_stable
 from ..hydraulics import kernel as hk
-
-if TYPE_CHECKING:
-    from ..sensors.suite import SensorInputs
 
 
 class SoilCoupling(Protocol):
@@ -331,7 +328,6 @@ class Simulator:
         """What the sensors (excavator_dynamics.sensors) read now: the state, the inputs of its accelerations
         (the IMUs compute them: :attr:`SensorInputs.dynamics`), the circuit's pressures and the cylinder
         lengths. The simulator's own arrays: read them before the next step."""
-        from ..sensors.suite import SensorInputs
         h = self.hydraulics
         return SensorInputs(self.q, self.qd, None, None if h is None else h.chamber_pressures_pa,
                             0.0 if h is None else h.pump_pressure_pa,

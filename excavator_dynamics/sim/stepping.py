@@ -8,7 +8,7 @@ from collections.abc import Callable
 from fractions import Fraction
 from typing import Protocol
 
-from ..conventions import DIVERGENCE_POLICIES, FloatArray
+from ..conventions import DIVERGENCE_POLICIES, FloatArray, SensorInputs
 from .command_policy import CommandPolicy, divergence
 from .simulator import Simulator
 
@@ -18,11 +18,12 @@ Pending = Callable[[int], 'tuple[float | None, FloatArray | None, FloatArray | N
 
 
 class Sampler(Protocol):
-    """What samples the sensors at physics steps (counted across resets, as :attr:`SteppedSimulation.total_steps`)."""
+    """What samples the sensors at physics steps (counted across resets, as :attr:`SteppedSimulation.total_steps`):
+    at each step :meth:`next_due` names, stamped with its sim time, from the simulator's inputs then (a
+    :class:`~excavator_dynamics.sensors.SensorSuite`)."""
 
-    def due(self, step: int) -> bool: ...
     def next_due(self, step: int) -> int: ...
-    def sample(self, step: int) -> None: ...
+    def sample(self, step: int, stamp_ns: int, inputs: Callable[[], SensorInputs]) -> int: ...
 
 
 class SteppedSimulation:
@@ -38,8 +39,8 @@ class SteppedSimulation:
         publish_terrain: called when a terrain period of sim time has passed (``terrain_steps``).
         on_timeout, on_divergence: told of a command timeout, and of a divergence (with |qd|).
         speed_limit: the divergence bound on |qd|; ``divergence_policy``: ``reset`` or ``pause``.
-        sampler: the sensors' schedule (:class:`Sampler`, e.g. a SensorSuite's through the node), or None:
-            a batch's steps are split at each step it is due, where it samples.
+        sampler: the sensors (:class:`Sampler`, the node's SensorSuite), or None: a batch's steps are split at
+            each step it is due, where it samples. Settable at any time.
     """
 
     def __init__(self, sim: Simulator, policy: CommandPolicy, *, rate_hz: Fraction, steps_per_publish: int,
@@ -63,6 +64,15 @@ class SteppedSimulation:
         self._pending, self._publish, self._publish_terrain = pending, publish, publish_terrain
         self._on_timeout, self._on_divergence = on_timeout, on_divergence
         self.sampler = sampler
+
+    @property
+    def sampler(self) -> Sampler | None:
+        return self._sampler
+
+    @sampler.setter
+    def sampler(self, sampler: Sampler | None) -> None:
+        self._sampler = sampler
+        self._next_sample = -1        # the sampler's next step, once asked (an int: a batch checks it alone)
 
     @property
     def total_steps(self) -> int:
@@ -109,17 +119,21 @@ class SteppedSimulation:
         if self.policy.before_steps():
             self._on_timeout()
         before = self.total_steps
-        sampler = self.sampler
+        sampler = self._sampler
         if sampler is None:
             self.sim.step(k)
         else:                           # split at the sensors' steps: the same steps, the same bits
-            end, at = before + k, before
-            while at < end:
-                nxt = min(end, sampler.next_due(at))
+            end, at, nxt = before + k, before, self._next_sample
+            if nxt <= at:               # not asked yet
+                nxt = sampler.next_due(at)
+            while nxt <= end:
                 self.sim.step(nxt - at)
                 at = nxt
-                if sampler.due(at):
-                    sampler.sample(at)
+                sampler.sample(at, at * self._ns_num // self._ns_den, self.sim.sensor_inputs)   # time_ns(at)
+                nxt = sampler.next_due(at)
+            self._next_sample = nxt
+            if at < end:
+                self.sim.step(end - at)
         speed = divergence(self.sim, self.speed_limit)
         if speed is not None:
             self.divergence_count += 1

@@ -93,17 +93,20 @@ def run_job(name: str) -> float:
         model = load_model(foundation=foundation)
         q = model.state_from_joints()
         qd = np.zeros_like(q)
-        if name == 'sensors':                              # the IMUs' kernels and the kinematics they read
+        if name == 'sensors':                              # the sensors' kernels and the kinematics they read
+            from ..conventions import SensorInputs
             from ..sensors import parse_sensors
-            from ..sensors.imu import ImuArray
+            from ..sensors.imu import ImuArray, ImuMessages
+            from ..sensors.kernel import antenna_enu
             imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
             imus.sample(0, q, qd, qd)
-            samples = imus.sample(0, q, qd, None, (model.bound_parameters, np.zeros(4), np.zeros(3)))
-            from ..sensors.kernel import patch_slots  # how the node's encoder writes them into their CDR
-            slots = np.arange(samples.values.size)
-            patch_slots(np.empty(slots.size), slots, samples.values, np.empty(2, dtype=np.uint32), slots[:1],
-                        slots[1:2], 0, 0)
-            model.body_poses(q)
+            m = len(imus.mounts)          # the simulator's path, writing into its messages' bytes (CDR)
+            imus.write_messages(ImuMessages(bytes(48 * m), np.arange(6 * m), np.arange(6 * m, 8 * m).reshape(2, m),
+                                            tuple((0, 8) for _ in range(m))))
+            imus.sample_inputs(0, SensorInputs(q, qd, None, None, 0.0, None,
+                                               (model.bound_parameters, np.zeros(4), np.zeros(3))))
+            antenna_enu(q, qd, *model.kinematics_arguments, np.empty(k.workspace_size(q.shape[0])), np.zeros((2, 3)),
+                        np.eye(3), np.empty((2, 3)))       # the GNSS's (without pyproj, which it calls)
             continue
         if name == 'control':
             model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))
