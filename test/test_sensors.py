@@ -396,3 +396,16 @@ def test_a_state_that_is_not_finite_gives_no_samples():
         a, b = list(suite.release(1 << 62)), list(clean.release(1 << 62))
         assert len(a) == len(b) == 14
         np.testing.assert_array_equal(numbers(a), numbers(b))
+
+
+def test_the_sensor_bench_tells_the_batches_that_sample_or_release():
+    """excavator bench --node --sensors times batches by their place in the schedule: at the defaults (IMUs
+    every 10 steps, released 2 ms later; GNSS every 100, 50 ms later; batches of 4 steps) the batches that
+    neither sample nor release are the ten the node's physics thread showed as such (25 Dec probe)."""
+    pytest.importorskip('pyproj')
+    from excavator_dynamics.bench.sensors import _busy_classes
+    model = load_model(foundation='deformable')
+    suite = SensorSuite(parse_sensors({}, model=model), model, physics_rate_hz=1000.0)
+    cycle, busy = _busy_classes(suite, 4, 1_000_000)
+    assert cycle == 100
+    assert set(range(0, 100, 4)) - busy == {4, 12, 24, 32, 44, 52, 64, 72, 84, 92}

@@ -21,8 +21,9 @@ from .dynamics import (
     step_timers,
 )
 from .flood import bench_flood, flood_commands, format_flood_bench
-from .node import bench_node, bench_node_sensors, bench_simulator_loop, format_node_bench, format_sensor_bench
+from .node import bench_node, bench_simulator_loop, format_node_bench
 from .recording import bench_node_recording, bench_recording, format_recording_bench
+from .sensors import bench_node_sensors, format_sensor_bench
 
 __all__ = ['bench_control', 'bench_flood', 'bench_hydraulics', 'bench_node', 'bench_node_recording',
            'bench_node_sensors', 'bench_pinocchio', 'bench_recording', 'bench_simulator_loop',

@@ -1,0 +1,226 @@
+"""`excavator bench --node --sensors`: the sensor set's cost on the `excavator_sim` node (issue 24's measure),
+two ways: one node switched between its sensors off and on (and where the cost goes) every 0.2 s, and the
+physics thread's CPU batch by batch with them on, by the batch's place in the sensors' schedule."""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from .node import _close_node, _node_in_process, _node_overrides
+from .timing import _load_average
+
+
+def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Callable[[bool], None]:
+    """Publishers of the sensor topics on ``node`` and a switch: while on, each of its publications also
+    sends the sensor topics' bytes ``datas`` (CDR, by topic key) with bare ``publish_raw`` calls at the
+    default rates: the IMUs' four when the step count passes a multiple of 10 (100 Hz at 1 kHz), the GNSS
+    topics' when it passes a multiple of 100 (10 Hz). The floor of publishing the sensors, from the physics
+    thread at the moments the node publishes them, without sampling or encoding."""
+    from ..recording import topics as tp
+    from ..ros.publication import topic_qos, topic_type
+
+    raw = {key: node.create_publisher(topic_type(key), tp.BY_KEY[key].name,  # type: ignore[attr-defined]
+                                      topic_qos(key)).handle.publish_raw for key, _ in datas}
+    imu = [(raw[k], d) for k, d in datas if k.startswith('imu_')]
+    gnss = [(raw[k], d) for k, d in datas if k.startswith('gnss_')]
+    core = node.core  # type: ignore[attr-defined]
+    publish = core._publish
+    last = [core.total_steps]
+    on = [False]
+
+    def publish_with_sensors() -> None:
+        publish()
+        now, before = core.total_steps, last[0]
+        last[0] = now
+        if not on[0]:
+            return
+        if now // 10 != before // 10:
+            for send, data in imu:
+                send(data)
+        if now // 100 != before // 100:
+            for send, data in gnss:
+                send(data)
+    core._publish = publish_with_sensors
+
+    def switch(value: bool) -> None:
+        on[0] = value
+    return switch
+
+
+#: the states :func:`bench_node_sensors` cycles through: the sensors off, only the batch split at their
+#: steps, sampled but not published, on, and the floor (off, their bytes sent bare)
+SENSOR_BENCH_KINDS = ('without', 'split', 'sampled', 'with', 'floor')
+
+
+class _SplitOnly:
+    """A sampler due where the sensors are, sampling nothing: the batch split alone."""
+
+    def __init__(self, suite: Any) -> None:
+        self.next_due = suite.next_due
+
+    def sample(self, step: int, stamp_ns: int, inputs: Any) -> int:
+        return 0
+
+
+def _busy_classes(suite: Any, batch: int, step_ns: int) -> tuple[int, set[int]]:
+    """The sensors' schedule by batch: (L, the batches' starts mod L that hold a sample or a release), L the
+    least common multiple of the batch and the groups' periods (a sample time's release: the batch of the
+    first step ``latency_s`` after it)."""
+    periods = [g.period for g in suite.groups]
+    cycle = math.lcm(batch, *periods)
+    busy = set()
+    for g in suite.groups:
+        latency = -(-g.latency_ns // step_ns)
+        for s in range(0, cycle, g.period):
+            busy |= {((step - 1) // batch * batch) % cycle for step in (s, s + latency)}
+    return cycle, busy
+
+
+def _sensor_batches(node: Any, seconds: float) -> dict[str, float]:
+    """The physics thread's CPU (``time.thread_time_ns``) of each batch over ``seconds`` of real time with the
+    sensors on, by the batch's place in their schedule (:func:`_busy_classes`): the sensors' cost is what the
+    batches that sample or release cost beyond those that do neither. Both kinds interleave at the
+    publication rate, so the machine's drift, which swamps the switched measure's quartiles, cancels; what
+    the sensors' code does to the clean batches after it (their caches) is not in it, nor other threads."""
+    core, suite = node.core, node.sensors
+    cycle, busy = _busy_classes(suite, core.steps_per_publish, core.time_ns(1))
+    timed_batches: list[tuple[int, int]] = []
+    batch = core._batch
+
+    def timed(k: int) -> bool:
+        start = core.total_steps
+        t0 = time.thread_time_ns()
+        ok = batch(k)
+        timed_batches.append((start % cycle, time.thread_time_ns() - t0))
+        return bool(ok)
+    with node._lock:
+        core._batch = timed
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    time.sleep(seconds)
+    share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    with node._lock:
+        del core._batch
+    by_class: dict[int, list[int]] = {}
+    for c, ns in timed_batches:
+        by_class.setdefault(c, []).append(ns)
+    mean = {c: float(np.mean(v)) * 1e-9 for c, v in by_class.items()}
+    clean = float(np.mean([m for c, m in mean.items() if c not in busy]))
+    extra_s = sum(m - clean for c, m in mean.items() if c in busy)        # CPU s a cycle of sim time
+    cpu_s = extra_s * float(core.rate_hz) / cycle                         # a sim s = a wall s in real time
+    return {'batch_clean_us': 1e6 * clean, 'batch_sensors_cpu_ms_s': 1e3 * cpu_s,
+            'batch_sensors_fraction': cpu_s / (share - cpu_s), 'batch_cpu_share': share,
+            'batch_count': len(timed_batches), 'batch_seconds': seconds}
+
+
+def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: str = 'deformable',
+                       soil_resistance: str = 'fee', domain_id: int | None = None,
+                       batch_s: float = 20.0) -> dict[str, float]:
+    """The sensor set's cost on the node (issue 24's measure): the CPU of ``excavator_sim`` in real time (1 kHz
+    physics, 250 Hz publication, no subscriber, hold fallback) with ``sensors: true`` at the default rates of
+    config/sensors.yaml (four IMUs, two GNSS antennas and the heading; the transducers only under hydraulic
+    actuation) against the same node with its sensors switched off, and the floor of publishing them: the
+    node with its sensors off sending the same topics' bytes (430 messages a second) with bare
+    ``publish_raw`` calls from its physics thread (:func:`_bare_sensor_publishes`).
+
+    One node, switched between the states of :data:`SENSOR_BENCH_KINDS` every ``window_s`` of wall time,
+    under its lock, for ``cycles`` cycles (the order turning each cycle): the machine's speed, which drifts
+    by tens of percent over seconds on this kind of machine, is alike for all within a cycle. "Off" detaches
+    the suite from the simulation core (no batch split at the sensors' steps, no sampling, no sensor
+    publication); "split" and "sampled" tell where the cost goes. Each window's CPU is the process's
+    (``time.process_time``, whatever thread). Returns ``cpu_share_<kind>`` (process CPU / wall over that
+    kind's windows), ``<kind>_fraction`` and ``<kind>_median`` (against "without": the shares', the median of
+    the cycles'), ``overhead_fraction`` (with / without - 1), ``overhead_median`` and ``overhead_p25`` /
+    ``overhead_p75`` (of the cycles' ratios: the spread), ``publish_rate_hz_with`` and the settings.
+
+    Then ``batch_s`` seconds with the sensors on, timed batch by batch (:func:`_sensor_batches`):
+    ``batch_sensors_fraction`` (the sensors' physics-thread CPU over the node's CPU without it), with
+    ``batch_sensors_cpu_ms_s`` and ``batch_clean_us`` (a batch that neither samples nor releases).
+    """
+    from rclpy.parameter import Parameter
+
+    from ..ros.process import freeze_gc
+
+    base = _node_overrides(foundation, soil_resistance, 1000.0, 250.0)
+    node, executor, spinner, context = _node_in_process(domain_id, base + [Parameter('sensors', value=True)],
+                                                        namespace='bench_sensors')
+    try:
+        node.step(1000)                         # warm up (numba, DDS)
+        suite, core = node.sensors, node.core
+        inputs = core.sim.sensor_inputs()
+        samples = [*suite.imus.sample_inputs(0, inputs), *suite.gnss.sample(0, inputs.q)]
+        floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
+        lock = node._lock
+
+        samplers = {'with': suite, 'split': _SplitOnly(suite), 'sampled': suite}
+        publish = node.publication.sensors
+
+        def switch(kind: str) -> None:
+            with lock:
+                core.sampler = samplers.get(kind)
+                node.publication.sensors = publish if kind == 'with' else lambda samples, sent=None: None
+                floor(kind == 'floor')
+
+        switch('without')
+        node.start_physics()
+        freeze_gc()
+        time.sleep(0.5)
+        cpu = {kind: [] for kind in SENSOR_BENCH_KINDS}
+        wall = {kind: [] for kind in SENSOR_BENCH_KINDS}
+        published = {kind: 0 for kind in SENSOR_BENCH_KINDS}
+        for i in range(cycles):
+            order = SENSOR_BENCH_KINDS[i % len(SENSOR_BENCH_KINDS):] + SENSOR_BENCH_KINDS[:i % len(SENSOR_BENCH_KINDS)]
+            for kind in (order if i % 2 == 0 else order[::-1]):
+                switch(kind)
+                n0, wall0, cpu0 = node.publish_count, time.perf_counter(), time.process_time()
+                time.sleep(window_s)
+                n1, wall1, cpu1 = node.publish_count, time.perf_counter(), time.process_time()
+                cpu[kind].append(cpu1 - cpu0)
+                wall[kind].append(wall1 - wall0)
+                published[kind] += n1 - n0
+        switch('with')
+        batches = _sensor_batches(node, batch_s)
+        stalled = [kind for kind in SENSOR_BENCH_KINDS if not published[kind]]
+        if stalled:
+            raise RuntimeError(f'bench_node_sensors: the node published nothing in the states {stalled} (its '
+                               'physics thread stopped? see its log above)')
+    finally:
+        _close_node(node, executor, spinner, context)
+    share = {kind: sum(cpu[kind]) / sum(wall[kind]) for kind in SENSOR_BENCH_KINDS}
+    per_cycle = {kind: np.array(cpu[kind]) / np.array(wall[kind]) for kind in SENSOR_BENCH_KINDS}
+    ratio = per_cycle['with'] / per_cycle['without'] - 1.0
+    return {**{f'cpu_share_{kind}': share[kind] for kind in SENSOR_BENCH_KINDS},
+            **{f'{kind}_fraction': share[kind] / share['without'] - 1.0 for kind in SENSOR_BENCH_KINDS[1:]},
+            **{f'{kind}_median': float(np.median(per_cycle[kind] / per_cycle['without'] - 1.0))
+               for kind in SENSOR_BENCH_KINDS[1:]},
+            'overhead_fraction': share['with'] / share['without'] - 1.0,
+            'overhead_median': float(np.median(ratio)),
+            'overhead_p25': float(np.percentile(ratio, 25)), 'overhead_p75': float(np.percentile(ratio, 75)),
+            'publish_rate_hz_with': published['with'] / sum(wall['with']),
+            'window_s': window_s, 'cycles': cycles, 'foundation': foundation, 'soil_resistance': soil_resistance,
+            'load_average': _load_average(), **batches}
+
+
+def format_sensor_bench(r: Mapping[str, float]) -> str:
+    """Four lines for :func:`bench_node_sensors`'s result."""
+    return (f'sensors on the node ({r["foundation"]} foundation, soil {r["soil_resistance"]}, 1 kHz physics, 250 Hz '
+            f'publication, the default sensor rates, real time; one node switched off / on / floor every '
+            f'{r["window_s"]:g} s, {r["cycles"]} cycles; load average {r["load_average"]:.2f}): CPU '
+            f'{r["cpu_share_without"]:.3f} -> {r["cpu_share_with"]:.3f} cores, {100 * r["overhead_fraction"]:+.1f} % '
+            f'(median of the cycles {100 * r["overhead_median"]:+.1f} %, quartiles {100 * r["overhead_p25"]:+.1f} / '
+            f'{100 * r["overhead_p75"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published with '
+            f'them\n'
+            f'  where it goes: the batch split alone {100 * r["split_fraction"]:+.1f} % (median '
+            f'{100 * r["split_median"]:+.1f} %), sampled but not published {100 * r["sampled_fraction"]:+.1f} % '
+            f'(median {100 * r["sampled_median"]:+.1f} %)\n'
+            f'  the floor: the node without sensors and 430 bare publish_raw calls a second of their bytes '
+            f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} % (median of the cycles '
+            f'{100 * r["floor_median"]:+.1f} %)\n'
+            f'  batch by batch, {r["batch_seconds"]:g} s with them on ({r["batch_count"]} batches, the node at '
+            f'{r["batch_cpu_share"]:.3f} cores): the batches that sample or release cost '
+            f'{r["batch_sensors_cpu_ms_s"]:.2f} ms of the physics thread a second beyond those that do neither '
+            f'({r["batch_clean_us"]:.0f} us each) = {100 * r["batch_sensors_fraction"]:+.1f} % of the node\'s '
+            f'CPU without them (target <= 10 %)')
