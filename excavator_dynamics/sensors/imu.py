@@ -130,36 +130,38 @@ class ImuArray:
         self._kinematics = model.kinematics_arguments
         self._ws = np.empty(workspace_size(model.dof))
         self._qdd = np.empty(model.dof)         # the accelerations of the dynamics path (scratch)
-        self._outs: list[np.ndarray] = []       # the next samples' (2m, 3) values: views of one allocation
         self._messages: ImuMessages | None = None
-        #: the next sample times' places in their messages' bytes: (float64 buffer, its offset, the views)
-        self._rows: list[tuple[np.ndarray, int, tuple[memoryview, ...] | None]] = []
+        self._slots = (_NO_SLOTS, _NO_STAMPS)  # the messages' slots of the values and stamps (none without)
+        #: the next sample times' places, popped from the end: (values (2m, 3), the messages' float64 buffer,
+        #: its offset, the messages' views or None)
+        self._rows: list[tuple[np.ndarray, np.ndarray, int, tuple[memoryview, ...] | None]] = []
 
     def write_messages(self, messages: ImuMessages | None) -> None:
         """From now on, write each sample time of the simulator's path (:meth:`sample_inputs`) into a copy of
         ``messages``' template as well, in the same compiled call (:attr:`ImuSamples.messages`); None: no more."""
         self._messages = messages
+        self._slots = (_NO_SLOTS, _NO_STAMPS) if messages is None else (messages.f8_dst, messages.stamp_dst)
         self._rows = []
 
-    def _next_out(self) -> np.ndarray:
-        """A fresh (2m, 3) array for a sample's values: one of a chunk allocated at once (never reused, so a
-        sample's values stay its own), a list's pop where a np.empty costs 15 µs after the physics thread's
-        sleep (docs/performance.md)."""
-        outs = self._outs
-        if not outs:
-            outs = self._outs = list(np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3)))
-        return outs.pop()
-
-    def _next_rows(self) -> list[tuple[np.ndarray, int, tuple[memoryview, ...] | None]]:
-        """A chunk of places for the next sample times' messages (:meth:`write_messages`; none without)."""
-        msg = self._messages
-        if msg is None:
-            return [(_NO_BYTES, 0, None)] * _OUT_CHUNK
-        n = len(msg.template)
-        buf = bytearray(msg.template * _OUT_CHUNK)
-        f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
-        return [(f8, i * n // 8, tuple(view[i * n + a:i * n + b] for a, b in msg.spans))
-                for i in reversed(range(_OUT_CHUNK))]
+    def _next_row(self) -> tuple[np.ndarray, np.ndarray, int, tuple[memoryview, ...] | None]:
+        """The next sample time's place: its values and its messages' bytes (:meth:`write_messages`), one of a
+        chunk allocated at once and never reused (so a sample's values and bytes stay its own): a list's pop
+        where a np.empty costs 15 µs after the physics thread's sleep (docs/performance.md)."""
+        rows = self._rows
+        if not rows:
+            values = np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3))
+            msg = self._messages
+            if msg is None:
+                rows = [(v, _NO_BYTES, 0, None) for v in values]
+            else:
+                n = len(msg.template)
+                buf = bytearray(msg.template * _OUT_CHUNK)
+                f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
+                rows = [(values[i], f8, i * n // 8, tuple(view[i * n + a:i * n + b] for a, b in msg.spans))
+                        for i in range(_OUT_CHUNK)]
+            rows.reverse()
+            self._rows = rows
+        return rows.pop()
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -174,7 +176,7 @@ class ImuArray:
         """(2m, 3): the rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame, with the
         errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included); None if
         the state is not finite."""
-        out = self._next_out()
+        out = self._next_row()[0]
         bank = self.bank
         f8 = np.ascontiguousarray
         mode, ell, ell_c, axes = self._kinematics
@@ -209,22 +211,18 @@ class ImuArray:
             return self.sample(stamp_ns, x.q, x.qd, x.qdd)
         if x.dynamics is None:
             raise ValueError('ImuArray.sample_inputs: the inputs carry neither qdd nor the dynamics')
-        outs, rows = self._outs, self._rows
-        out = outs.pop() if outs else self._next_out()
-        if not rows:
-            rows = self._rows = self._next_rows()
-        cdr, offset, views = rows.pop()
-        msg = self._messages
-        f8_dst, stamp_dst = (_NO_SLOTS, _NO_STAMPS) if msg is None else (msg.f8_dst, msg.stamp_dst)
+        row = self._next_row()
+        out, cdr, offset, views = row
+        f8_dst, stamp_dst = self._slots
         bank = self.bank
-        draws, row = bank.next_draws()
+        draws, draw = bank.next_draws()
         p, actuators, tip_force = x.dynamics
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         if not imu_measure_dynamics(p, x.q, x.qd, actuators, tip_force, self._ws, self.bodies, self._r, self._r_sb,
-                                    self._g, bank.matrix, bank.consts, bank.bias, draws, row, out, self._qdd,
+                                    self._g, bank.matrix, bank.consts, bank.bias, draws, draw, out, self._qdd,
                                     cdr, f8_dst, stamp_dst, offset, sec, nsec):
             bank.unused()
-            rows.append((cdr, offset, views))
+            self._rows.append(row)          # unused: the next sample time's
             return None
         return ImuSamples(self, stamp_ns, out, views)
 

@@ -88,7 +88,6 @@ class SensorSuite:
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
                                  round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
-        self._periods = tuple(g.period for g in self.groups)
         #: (release time ns, a group's samples), in release order
         self._pending: deque[tuple[int, Sequence[Any]]] = deque()
         #: the first pending sample's release time ns (a large number if none): a publication checks it alone
@@ -128,8 +127,8 @@ class SensorSuite:
     def next_due(self, step: int) -> int:
         """The first step after ``step`` at which a group samples (a large number if none ever does)."""
         best = _NEVER
-        for period in self._periods:        # a loop: a generator's min costs twice as much after a sleep
-            nxt = (step // period + 1) * period
+        for g in self.groups:           # a loop: a generator's min costs twice as much after a sleep
+            nxt = (step // g.period + 1) * g.period
             if nxt < best:
                 best = nxt
         return best

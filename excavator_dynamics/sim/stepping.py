@@ -129,7 +129,7 @@ class SteppedSimulation:
             while nxt <= end:
                 self.sim.step(nxt - at)
                 at = nxt
-                sampler.sample(at, at * self._ns_num // self._ns_den, self.sim.sensor_inputs)   # time_ns(at)
+                sampler.sample(at, self.time_ns(at), self.sim.sensor_inputs)
                 nxt = sampler.next_due(at)
             self._next_sample = nxt
             if at < end:
