@@ -46,8 +46,8 @@ def estimate(seed: int = 0, *, noise: bool = True, time_constant_s: float = TIME
         q, qd, qdd = paper.trajectory(max(t, 0.0))
         if t < 0.0:
             qd, qdd = np.zeros(4), np.zeros(4)
-        suite.sample(step, round(t * 1e9), lambda q=q, qd=qd, qdd=qdd: SensorInputs(q, qd, qdd, None, 0.0, None))
-        samples = {s.key: s for s in suite.release(round(t * 1e9))}
+        suite.record(step, SensorInputs(q, qd, qdd))
+        samples = {s.key: s for group in suite.release(suite.stamp_ns(step)) for s in group}
         f = np.array([samples[k].linear_acceleration_m_s2 for k in ('imu_boom', 'imu_arm', 'imu_bucket')])
         w = np.array([samples[k].angular_velocity_rad_s[1] for k in ('imu_boom', 'imu_arm', 'imu_bucket')])
         from_acc = np.arctan2(-f[:, 0], f[:, 2])

@@ -63,16 +63,27 @@ R_REP_PAPER = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
 class SensorInputs(NamedTuple):
-    """What the sensors (excavator_dynamics.sensors) read from the simulation at a step (paper frames, SI):
-    here, where the simulator makes them without loading the sensors. Read at once: a simulator's inputs
-    (:meth:`Simulator.sensor_inputs`) are its own arrays, which its next step changes."""
+    """A state the sensors (excavator_dynamics.sensors) read, given whole (paper frames, SI): what
+    ``SensorSuite.record`` takes offline. The simulator writes the same numbers into the suite's record
+    itself (:func:`record_offsets`)."""
 
     q: np.ndarray
     qd: np.ndarray
-    qdd: np.ndarray | None                      # None: from ``dynamics``
-    chamber_pressures_pa: np.ndarray | None     # (4, 2): hydraulic only
-    pump_pressure_pa: float
-    cylinder_lengths_m: np.ndarray | None
-    #: what gives qdd when it is None: (the bound model parameters, the actuators (4,), the tip force (3,)),
-    #: the forward dynamics the integrators evaluate, computed in the IMUs' compiled call
-    dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    qdd: np.ndarray
+    chamber_pressures_pa: np.ndarray | None = None      # (4, 2): hydraulic only
+    pump_pressure_pa: float = 0.0
+    cylinder_lengths_m: np.ndarray | None = None        # (3,): hydraulic only
+
+
+def record_width(n: int) -> int:
+    """The width of a row of the sensors' record of a model of ``n`` coordinates (:func:`record_offsets`)."""
+    return 13 + 3 * n
+
+
+def record_offsets(n: int) -> tuple[int, int, int, int, int, int]:
+    """Where a row of the sensors' record keeps each number of one physics step, for ``n`` coordinates:
+    (q, qd, qdd, the 8 chamber pressures (Pa), the pump pressure (Pa), the 3 cylinder lengths (m)); column 0
+    is the step itself (the sensors' count, across resets). The simulator writes a row at each step that is a
+    multiple of the record's period, into row (step // period) % rows (``Simulator.step``'s ``ring``); the
+    circuit's numbers are zeros without one."""
+    return 1, 1 + n, 1 + 2 * n, 1 + 3 * n, 9 + 3 * n, 10 + 3 * n

@@ -263,9 +263,9 @@ def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their
         released: list = []
         publish = pub.sensors
 
-        def capture(samples, sent=None):
-            released.extend(samples)
-            publish(samples, sent)
+        def capture(groups, sent=None):
+            released.extend(s for samples in groups for s in samples)
+            publish(groups, sent)
         pub.sensors = capture
         h.step(300)
         h.set_parameters(gnss_fix_status='none')

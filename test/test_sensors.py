@@ -168,9 +168,9 @@ def test_the_fix_status_sets_the_noise_and_the_status():
     suite = SensorSuite(parse_sensors({}, model=model), model, physics_rate_hz=1000.0)
     q = model.state_from_joints()
     assert suite.gnss.sample(0, q)[0].variance_enu_m2[0] == pytest.approx(1e-4)
-    suite.set_fix_status('float')
+    suite.set_fix_status('float', 0)
     assert suite.gnss.sample(0, q)[0].variance_enu_m2[0] == pytest.approx(0.09)
-    suite.set_fix_status('none')
+    suite.set_fix_status('none', 0)
     fix = suite.gnss.sample(0, q)[0]
     assert fix.status == -1 and np.isnan(fix.latitude_deg)
 
@@ -206,14 +206,12 @@ def test_the_schedule_rates_latency_and_determinism():
 
     def run():
         suite = SensorSuite(cfg, model, physics_rate_hz=1000.0)
-        released, step = [], 0
-        while step <= 1000:
-            if suite.due(step):
-                t = step / 1000.0
-                suite.sample(step, step * 1_000_000, lambda t=t: SensorInputs(q(t), qd(t), qdd(t), None, 0.0, None))
+        released = []
+        for step in range(1001):
+            t = step / 1000.0
+            suite.record(step, SensorInputs(q(t), qd(t), qdd(t)))
             if step % 4 == 0:       # a publication every 4 steps
-                released += [(step * 1_000_000, s) for s in suite.release(step * 1_000_000)]
-            step = min(suite.next_due(step), (step // 4 + 1) * 4)
+                released += [(step * 1_000_000, s) for group in suite.release(step * 1_000_000) for s in group]
         return released
 
     a, b = run(), run()
@@ -298,30 +296,51 @@ def test_normal_draws_in_blocks_are_one_call_a_sample_and_their_state_the_genera
 
 
 @pytest.mark.parametrize('foundation', ['rigid', 'deformable'])
-def test_the_simulators_one_call_equals_the_imus_at_the_models_accelerations(foundation):
-    """The simulator's path (the accelerations and the IMUs in one compiled call, from SensorInputs.dynamics)
-    gives what the IMUs measure at qdd from the model's forward dynamics (ExcavatorModel.actuator_accelerations
-    under the simulator's held actuators, and a tip force), bit for bit, with the errors of one seed."""
+@pytest.mark.parametrize('soil', [True, False])
+def test_the_simulators_record_is_the_state_and_the_models_accelerations(foundation, soil):
+    """The sensors' record the simulator writes as it steps (in the soil's compiled steps, or between steps
+    split there without soil) holds each recorded step's state and the model's forward dynamics at it
+    (ExcavatorModel.actuator_accelerations under the held actuators and the tip force of the step before),
+    bit for bit; the steps are the same bits as without the record; and the IMUs of a recorded row measure what
+    they measure at that state and those accelerations."""
+    from excavator_dynamics.conventions import record_offsets, record_width
     from excavator_dynamics.sim.simulator import Simulator
     from excavator_dynamics.soil import load_soil
     model = load_model(foundation=foundation)
-    sim = Simulator(model, rate_hz=1000.0, soil=load_soil(model))
+    sims = [Simulator(model, rate_hz=1000.0, soil=load_soil(model) if soil else None) for _ in range(2)]
+    n = model.dof
+    at_q, at_qd, at_qdd = record_offsets(n)[:3]
+    ring = np.full((8, record_width(n)), -1.0)
     cfg = parse_sensors({}, model=model).imu
-    fused, given = (ImuArray(cfg, model, np.random.SeedSequence(3)) for _ in range(2))
-    sim.command(slew_torque_nm=2.0e4, cylinder_forces_n=np.array([4.0e5, -1.5e5, 1.0e5]))
+    recorded, given = (ImuArray(cfg, model, np.random.SeedSequence(3)) for _ in range(2))
+    for sim in sims:
+        sim.command(slew_torque_nm=2.0e4, cylinder_forces_n=np.array([4.0e5, -1.5e5, 1.0e5]))
+    step = 3                        # the sensors' count: three steps before the simulator's first
     for i in range(30):
-        sim.step(10)
-        x = sim.sensor_inputs()
-        assert x.qdd is None
-        p, actuators, tip_force = x.dynamics
-        np.testing.assert_array_equal(actuators, [2.0e4, 4.0e5, -1.5e5, 1.0e5])
-        if i % 2:               # a digging resistance at the tip (world frame, N)
-            tip_force = np.array([-2.0e4, 1.0e3, 3.0e4])
-        qdd = sim.data.loaded.actuator_accelerations(x.q, x.qd, float(actuators[0]), actuators[1:], tip_force)
-        a = fused.sample_inputs(0, x._replace(dynamics=(p, actuators, tip_force)))
-        b = given.sample(0, x.q, x.qd, qdd)
-        np.testing.assert_array_equal(a.values, b.values)
-    assert np.abs(qdd).max() > 1e-3
+        k = 7 + i % 5               # batches that end on, before and after the recorded steps
+        sims[0].step(k, ring, 10, step)
+        sims[1].step(k)
+        step += k
+        np.testing.assert_array_equal(sims[0].q, sims[1].q)
+        np.testing.assert_array_equal(sims[0].qd, sims[1].qd)
+        sim = sims[0]
+        if step % 10 == 0:          # the batch ended on a recorded step: the state now
+            row = ring[(step // 10) % 8]
+            assert row[0] == step
+            np.testing.assert_array_equal(row[at_q:at_q + n], sim.q)
+            np.testing.assert_array_equal(row[at_qd:at_qd + n], sim.qd)
+            a = sim._actuators
+            qdd = sim.data.loaded.actuator_accelerations(sim.q, sim.qd, float(a[0]), a[1:], sim._tip_force)
+            np.testing.assert_array_equal(row[at_qdd:at_qdd + n], qdd)
+            assert np.abs(qdd).max() > 1e-3
+        last = step // 10 * 10
+        if last > 3:
+            row = ring[(last // 10) % 8]
+            assert row[0] == last
+            a = recorded.take(0, ring, 10, last)
+            b = given.sample(0, row[at_q:at_q + n], row[at_qd:at_qd + n], row[at_qdd:at_qdd + n])
+            np.testing.assert_array_equal(a.values, b.values)
+    assert ring[:, 0].min() > 0
 
 
 def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
@@ -332,7 +351,6 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
     pytest.importorskip('pyproj')
     from excavator_dynamics.recording.cdr import SensorEncoder
     from excavator_dynamics.recording.messages import typestore
-    from excavator_dynamics.sensors import SensorInputs
     from excavator_dynamics.sensors.transducers import HydraulicTransducers
     model = load_model()
     cfg = parse_sensors({'hydraulic': {'strokes': {'enabled': True}}}, model=model)
@@ -340,21 +358,17 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
     transducers = HydraulicTransducers(cfg.hydraulic, np.random.SeedSequence(1))
     encoder = SensorEncoder(typestore())
     q, qd, qdd = _trajectory(model)
-    dynamics = (model.bound_parameters, np.array([1.0e4, 3.0e5, -1.0e5, 5.0e4]), np.zeros(3))
     n = 0
     for i, t in enumerate(np.arange(80) * 0.01):
         if i == 25:
-            suite.set_fix_status('none')
+            suite.set_fix_status('none', 0)
         stamp = 1_000_000_000 * 7 + i * 10_000_000
-        imus = suite.imus.sample_inputs(stamp, SensorInputs(q(t), qd(t), None, None, 0.0, None, dynamics))
+        imus = suite.imus.sample(stamp, q(t), qd(t), qdd(t))
         assert (imus.messages is None) == (i == 0)
         for s, (key, data) in zip(imus, encoder.encode(imus), strict=True):
             assert key == s.key and data == encoder.serialize(s), (key, s)
             n += 1
-        given = suite.imus.sample(stamp, q(t), qd(t), qdd(t))         # the path without messages
-        for s, (key, data) in zip(given, encoder.encode(given), strict=True):
-            assert data == encoder.serialize(s)
-        samples = list(imus)
+        samples = list(imus)                # the samples one by one: the encoder's templates
         if i % 3 == 0:
             samples += suite.gnss.sample(stamp, q(t))
         samples += transducers.sample(stamp, np.full((4, 2), 1.0e7 + i), 2.0e7, np.array([2.5, 2.1, 1.7]))
@@ -367,35 +381,38 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
 
 
 def test_a_state_that_is_not_finite_gives_no_samples():
-    """A divergence (a NaN or an infinity in q or qd, even where the other is zero) is dropped and counted, on
-    the IMUs' path at given accelerations and on the simulator's (the dynamics), the GNSS sampled with them;
-    no error advances: the next samples are those of a suite that never saw the divergence."""
+    """A divergence (a NaN or an infinity in q or qd, even where the other is zero) recorded gives no sample of
+    any group at its step, counted; nor does a step not recorded (a reset's); no error advances: the next
+    samples are those of a suite that never saw them."""
     pytest.importorskip('pyproj')
     from excavator_dynamics.sensors import SensorInputs
     model = load_model()
     q, qd, qdd = _trajectory(model)
-    dynamics = (model.bound_parameters, np.array([1.0e4, 3.0e5, -1.0e5, 5.0e4]), np.zeros(3))
-    paths = {'given qdd': lambda q, qd: SensorInputs(q, qd, qdd(0.5), None, 0.0, None),
-             'dynamics': lambda q, qd: SensorInputs(q, qd, None, None, 0.0, None, dynamics)}
 
-    def numbers(samples):
-        return np.hstack([np.ravel(v) for s in samples for v in s if isinstance(v, (float, np.ndarray))])
-    for make in paths.values():
-        suite, clean = (SensorSuite(parse_sensors({}, model=model), model, physics_rate_hz=1000.0) for _ in range(2))
-        ok = make(q(0.5), qd(0.5))
-        assert suite.sample(0, 0, lambda x=ok: x) == clean.sample(0, 0, lambda x=ok: x) == 4 + 3
-        for bad in (np.nan, np.inf, -np.inf):
-            for which in ('q', 'qd'):
-                state = {'q': q(0.5), 'qd': np.zeros(model.dof)}
-                state[which][1] = bad
-                x = make(state['q'], state['qd'])
-                assert suite.sample(100, 100, lambda x=x: x) == 0
-        assert suite.dropped_count == 6 and suite.sample_count == 7
-        later = make(q(0.7), qd(0.7))
-        assert suite.sample(200, 200, lambda x=later: x) == clean.sample(200, 200, lambda x=later: x) == 7
-        a, b = list(suite.release(1 << 62)), list(clean.release(1 << 62))
-        assert len(a) == len(b) == 14
-        np.testing.assert_array_equal(numbers(a), numbers(b))
+    def numbers(released):
+        return np.hstack([np.ravel(v) for group in released for s in group for v in s
+                          if isinstance(v, (float, np.ndarray))])
+    cfg = parse_sensors({'imu': {'rate_hz': 10.0}}, model=model)        # both groups every 100 steps
+    suite, clean = (SensorSuite(cfg, model, physics_rate_hz=1000.0) for _ in range(2))
+    a, b = [], []
+
+    def record(s, out, step, x):
+        s.record(step, x)
+        out += s.release(s.stamp_ns(step) + 60_000_000)
+    for s, out in ((suite, a), (clean, b)):
+        s.attach(0, 4)
+        record(s, out, 100, SensorInputs(q(0.5), qd(0.5), qdd(0.5)))
+    for k, (bad, which) in enumerate([(b, w) for b in (np.nan, np.inf, -np.inf) for w in ('q', 'qd')]):
+        state = {'q': q(0.5), 'qd': np.zeros(model.dof)}
+        state[which][1] = bad
+        record(suite, a, 200 + 100 * k, SensorInputs(state['q'], state['qd'], qdd(0.5)))
+    later = SensorInputs(q(0.7), qd(0.7), qdd(0.7))
+    record(suite, a, 900, later)         # step 800 not recorded
+    record(clean, b, 200, later)
+    assert suite.dropped_count == 2 * 7 and clean.dropped_count == 0
+    assert suite.sample_count == clean.sample_count == 2 * 2
+    assert len(a) == len(b) == 4 and sum(map(len, a)) == 2 * 4 + 2 * 3
+    np.testing.assert_array_equal(numbers(a), numbers(b))
 
 
 def test_the_sensor_bench_tells_the_batches_that_sample_or_release():

@@ -51,25 +51,15 @@ def _bare_sensor_publishes(node: object, datas: list[tuple[str, bytes]]) -> Call
     return switch
 
 
-#: the states :func:`bench_node_sensors` cycles through: the sensors off, only the batch split at their
-#: steps, sampled but not published, on, and the floor (off, their bytes sent bare)
-SENSOR_BENCH_KINDS = ('without', 'split', 'sampled', 'with', 'floor')
-
-
-class _SplitOnly:
-    """A sampler due where the sensors are, sampling nothing: the batch split alone."""
-
-    def __init__(self, suite: Any) -> None:
-        self.next_due = suite.next_due
-
-    def sample(self, step: int, stamp_ns: int, inputs: Any) -> int:
-        return 0
+#: the states :func:`bench_node_sensors` cycles through: the sensors off, their states recorded and their samples
+#: computed but not published, on, and the floor (off, their bytes sent bare)
+SENSOR_BENCH_KINDS = ('without', 'sampled', 'with', 'floor')
 
 
 def _busy_classes(suite: Any, batch: int, step_ns: int) -> tuple[int, set[int]]:
-    """The sensors' schedule by batch: (L, the batches' starts mod L that hold a sample or a release), L the
-    least common multiple of the batch and the groups' periods (a sample time's release: the batch of the
-    first step ``latency_s`` after it)."""
+    """The sensors' schedule by batch: (L, the batches' starts mod L that record a sample's state or release
+    one), L the least common multiple of the batch and the groups' periods (a sample time's release: the batch
+    of the first step ``latency_s`` after it)."""
     periods = [g.period for g in suite.groups]
     cycle = math.lcm(batch, *periods)
     busy = set()
@@ -129,8 +119,8 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
     One node, switched between the states of :data:`SENSOR_BENCH_KINDS` every ``window_s`` of wall time,
     under its lock, for ``cycles`` cycles (the order turning each cycle): the machine's speed, which drifts
     by tens of percent over seconds on this kind of machine, is alike for all within a cycle. "Off" detaches
-    the suite from the simulation core (no batch split at the sensors' steps, no sampling, no sensor
-    publication); "split" and "sampled" tell where the cost goes. Each window's CPU is the process's
+    the suite from the simulation core (no state recorded, no sample computed or published); "sampled" tells
+    where the cost goes. Each window's CPU is the process's
     (``time.process_time``, whatever thread). Returns ``cpu_share_<kind>`` (process CPU / wall over that
     kind's windows), ``<kind>_fraction`` and ``<kind>_median`` (against "without": the shares', the median of
     the cycles'), ``overhead_fraction`` (with / without - 1), ``overhead_median`` and ``overhead_p25`` /
@@ -150,12 +140,11 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
     try:
         node.step(1000)                         # warm up (numba, DDS)
         suite, core = node.sensors, node.core
-        inputs = core.sim.sensor_inputs()
-        samples = [*suite.imus.sample_inputs(0, inputs), *suite.gnss.sample(0, inputs.q)]
+        sim = core.sim
+        samples = [*suite.imus.sample(0, sim.q, sim.qd, np.zeros_like(sim.q)), *suite.gnss.sample(0, sim.q)]
         floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
         lock = node._lock
-
-        samplers = {'with': suite, 'split': _SplitOnly(suite), 'sampled': suite}
+        samplers = {'with': suite, 'sampled': suite}
         publish = node.publication.sensors
 
         def switch(kind: str) -> None:
@@ -213,8 +202,7 @@ def format_sensor_bench(r: Mapping[str, float]) -> str:
             f'(median of the cycles {100 * r["overhead_median"]:+.1f} %, quartiles {100 * r["overhead_p25"]:+.1f} / '
             f'{100 * r["overhead_p75"]:+.1f} %; target <= 10 %), {r["publish_rate_hz_with"]:.1f} Hz published with '
             f'them\n'
-            f'  where it goes: the batch split alone {100 * r["split_fraction"]:+.1f} % (median '
-            f'{100 * r["split_median"]:+.1f} %), sampled but not published {100 * r["sampled_fraction"]:+.1f} % '
+            f'  where it goes: recorded and computed but not published {100 * r["sampled_fraction"]:+.1f} % '
             f'(median {100 * r["sampled_median"]:+.1f} %)\n'
             f'  the floor: the node without sensors and 430 bare publish_raw calls a second of their bytes '
             f'{r["cpu_share_floor"]:.3f} cores, {100 * r["floor_fraction"]:+.1f} % (median of the cycles '

@@ -108,6 +108,18 @@ def actuator_accelerations(p: FloatArray, q: FloatArray, qd: FloatArray, actuato
 
 
 @njit(cache=_CACHE)
+def record_state(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray,
+                 ring: FloatArray, period: int, step: int) -> None:
+    """The sensors' record of ``step`` at the state (q, qd) and the inputs held (kernel._record_into)."""
+    n = _dof(unpack(p), q)
+    _inputs(n, qd, actuators, tip_force, q, qd)
+    ws = np.empty(k.workspace_size(n))
+    k._record_into(p, contiguous(q), contiguous(qd), contiguous(actuators), contiguous(tip_force), ws, ring, period,
+                   step)
+    keep_alive(ws)
+
+
+@njit(cache=_CACHE)
 def rk4(p: FloatArray, q: FloatArray, qd: FloatArray, dt: float, steps: int, actuators: FloatArray,
         tip_force: FloatArray, q_out: FloatArray, qd_out: FloatArray) -> None:
     """`steps` RK4 steps of dt from (q, qd) into (q_out, qd_out) with the inputs held."""

@@ -510,6 +510,24 @@ def _accelerations_into(p: FloatArray, q: FloatArray, qd: FloatArray, actuators:
 
 
 @njit(cache=_CACHE, inline='always')
+def _record_into(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray,
+                 ws: FloatArray, ring: FloatArray, period: int, step: int) -> None:
+    """The sensors' record of physics step ``step`` if it is a multiple of ``period`` (> 0): the step, q, qd
+    and qdd, the accelerations of :func:`_accelerations_into` at the actuators and tip force held, into row
+    (step // period) % rows of ``ring`` (conventions.record_offsets; the circuit's columns are not touched)."""
+    if period <= 0 or step % period != 0:
+        return
+    n = q.shape[0]
+    at = ((step // period) % ring.shape[0]) * ring.shape[1]
+    row = window(ring, at, (1 + 3 * n,))
+    row[0] = step
+    for i in range(n):
+        row[1 + i] = q[i]
+        row[1 + n + i] = qd[i]
+    _accelerations_into(p, q, qd, actuators, tip_force, ws, window(ring, at + 1 + 2 * n, (n,)))
+
+
+@njit(cache=_CACHE, inline='always')
 def _accelerations_n(n: int, q: FloatArray, qd: FloatArray, actuators: FloatArray, tip_force: FloatArray, p: FloatArray,
                      ws: FloatArray, qdd: FloatArray) -> None:
     """:func:`_accelerations_into` for n coordinates (a constant); p: the bound parameters."""

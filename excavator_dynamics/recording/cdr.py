@@ -492,10 +492,7 @@ class SensorEncoder:
         if type(samples).__name__ == 'ImuSamples':
             views = samples.messages
             if views is not None:
-                out = []
-                for key, view in zip(samples.array.keys, views, strict=True):
-                    out.append((key, bytes(view)))
-                return out
+                return list(zip(samples.array.keys, map(bytes, views)))
             if samples.array not in self._taught:
                 self._teach(samples)
             samples = list(samples)

@@ -1,7 +1,6 @@
 """Re-running a recording (:func:`replay`) and finishing one whose writer was killed (:func:`recover`)."""
 from __future__ import annotations
 
-import math
 import os
 import sys
 from collections import defaultdict
@@ -106,9 +105,9 @@ def replay(path: str | os.PathLike[str], *, verbose: bool = False) -> ReplayResu
     rows = [i for i in range(len(rec)) if rec.step[i] >= start]
     sensors = None
     if has_sensors(run):
+        gaps = np.diff(np.asarray(rec.step, dtype=np.int64))
         sensors = SensorReplay(run, recorded_model(run), initial_step=start, hydraulic=sim.hydraulics is not None,
-                               events=rec.sensor_events, where=str(path))
-    next_sample = sensors.next_due(start) if sensors is not None else math.inf
+                               batch=int(gaps.max()) if gaps.size else 1, events=rec.sensor_events, where=str(path))
     if verbose:
         print(f'replaying {len(rows)} publications, {ncmd} commands, {len(resets)} resets', file=sys.stderr)
     for i in rows:
@@ -124,16 +123,14 @@ def replay(path: str | os.PathLike[str], *, verbose: bool = False) -> ReplayResu
                 offset, ri = resets[ri][0], ri + 1
                 continue
             nxt = target if ci >= ncmd else min(target, int(cmd_steps[ci]))
-            if next_sample < nxt:
-                nxt = next_sample
             if ri < len(resets):
                 nxt = min(nxt, resets[ri][0] - 1)
-            sim.step(max(1, nxt - now()))
-            if sensors is not None and now() == next_sample:
-                sensors.after_step(sim, now())      # after the step into it, before its commands
-                next_sample = sensors.next_due(now())
+            if sensors is not None:
+                sensors.step(sim, max(1, nxt - now()), now())
+            else:
+                sim.step(max(1, nxt - now()))
         if sensors is not None:
-            sensors.release(int(rec.time_ns[i]))
+            sensors.release(int(rec.time_ns[i]), now())
         snap = sim.snapshot()
         for s in signals:
             got[s.recording].append(np.ravel(getattr(snap, s.snapshot)).astype(float))

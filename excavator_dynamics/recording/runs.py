@@ -76,8 +76,9 @@ def initial_state_info(sim: Simulator, *, time_s: float | None = None, sensors: 
     if sim.hydraulics is not None:
         info['initial_hydraulic_state'] = json.dumps([float(v) for v in sim.hydraulics.state])
     if sensors is not None:
-        info['initial_sensor_state'] = json.dumps(sensors.state())
-        info['initial_sensor_step'] = json.dumps(int(sim.step_count if total_steps is None else total_steps))
+        step = int(sim.step_count if total_steps is None else total_steps)
+        info['initial_sensor_state'] = json.dumps(sensors.state(step))
+        info['initial_sensor_step'] = json.dumps(step)
     return info
 
 

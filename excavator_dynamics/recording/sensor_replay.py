@@ -2,8 +2,8 @@
 
 A :class:`SensorReplay` is the recording's SensorSuite rebuilt from the run information (the merged
 ``sensors:`` section, ``initial_sensor_state``: its generators, biases and fix status when the recording
-started, ``initial_sensor_step``: its step count then), sampled by the replay loop at the same steps of the
-same states, with the fix status's run-time changes (``Recording.sensor_events``) applied at their steps.
+started, ``initial_sensor_step``: its step count then), recording the same states at the same steps of the
+replay loop, with the fix status's run-time changes (``Recording.sensor_events``) applied at their steps.
 :meth:`SensorReplay.compare` sets its samples against the recorded messages, field by field as the node's
 messages carry them (msg_conversions/sensors.py).
 
@@ -97,44 +97,37 @@ class SensorReplay:
         where: names the recording in a configuration error.
     """
 
-    def __init__(self, run: Mapping[str, Any], model: Any, *, initial_step: int, hydraulic: bool,
+    def __init__(self, run: Mapping[str, Any], model: Any, *, initial_step: int, hydraulic: bool, batch: int,
                  events: Sequence[Mapping[str, Any]] = (), where: str = 'recording') -> None:
         from excavator_dynamics.sensors import SensorSuite, parse_sensors
         rate = Fraction(float(run['rate_hz'])).limit_denominator(1000)     # as the node's clock
-        self._ns_num, self._ns_den = 1_000_000_000 * rate.denominator, rate.numerator
         config = parse_sensors(run['sensors'], where=f'{where}: sensors', model=model)
         self.suite = SensorSuite(config, model, physics_rate_hz=float(rate), hydraulic=hydraulic)
         self.suite.set_state(run['initial_sensor_state'])
         self.start = int(run.get('initial_sensor_step', initial_step))
         self.offset = self.start - int(initial_step)        # the sensors count across resets
+        self.suite.attach(self.start, batch)
         self.keys = tuple(run['sensor_topics'])
         self.events = sorted((dict(e) for e in events), key=lambda e: int(e['step']))
         self._next_event = 0
         self.released: list[Any] = []
 
-    def time_ns(self, total_step: int) -> int:
-        return total_step * self._ns_num // self._ns_den
+    def step(self, sim: Any, n: int, step: int) -> None:
+        """``n`` steps of the Simulator from ``step`` (the recording's axis), the sensors' states recorded."""
+        suite = self.suite
+        sim.step(n, suite.ring, suite.period, step + self.offset)
 
-    def next_due(self, step: int) -> int:
-        """The step (on the recording's axis) of the suite's next sample after ``step``."""
-        return self.suite.next_due(step + self.offset) - self.offset
-
-    def after_step(self, sim: Any, step: int) -> None:
-        """The Simulator has just stepped into ``step`` (the recording's axis): sample there if due (after the
-        run-time changes set before it), as the node's core does before any command of that step."""
+    def release(self, now_ns: int, step: int) -> None:
+        """A publication at ``now_ns``, step ``step`` (the recording's axis): the run-time changes made before
+        it applied (each from the samples after its step, as the node did), then the samples whose latency has
+        passed were published (and recorded)."""
         total = step + self.offset
-        if not self.suite.due(total):
-            return
         while self._next_event < len(self.events) and int(self.events[self._next_event]['step']) < total:
-            status = self.events[self._next_event].get('gnss_fix_status')
-            if status is not None:
-                self.suite.set_fix_status(status)
+            event = self.events[self._next_event]
+            if event.get('gnss_fix_status') is not None:
+                self.suite.set_fix_status(event['gnss_fix_status'], int(event['step']))
             self._next_event += 1
-        self.suite.sample(total, self.time_ns(total), sim.sensor_inputs)
-
-    def release(self, now_ns: int) -> None:
-        """A publication at ``now_ns``: the samples whose latency has passed were published (and recorded)."""
-        self.released.extend(self.suite.release(now_ns))
+        self.released.extend(s for samples in self.suite.release(now_ns) for s in samples)
 
     def compare(self, path: Any, run: Mapping[str, Any]) -> tuple[dict[str, float], dict[str, int], dict[str, int],
                                                                  int]:
@@ -149,7 +142,7 @@ class SensorReplay:
         names = {topics_mod.resolve(topics_mod.BY_KEY[k].name, node_name=node, namespace=ns): k for k in self.keys}
         raw = read(path, topics=set(names))
         ts = typestore()
-        start_ns = self.time_ns(self.start)
+        start_ns = self.suite.stamp_ns(self.start)
         recorded: dict[str, dict[int, Any]] = {k: {} for k in self.keys}
         skipped = 0
         for name, t in raw.topics.items():

@@ -542,9 +542,13 @@ class ExcavatorSimNode(Node):
             recorder.write(t, snap)
         sensors = self.sensors
         if sensors is not None and sensors.next_release_ns <= t:       # a sample is due (one int compared)
+            if recorder is None:
+                self.publication.sensors(sensors.release(t))
+                return
+
             def record(key: str, data: bytes) -> None:
                 recorder.record_cdr(key, tp.BY_KEY[key].msgtype, t, data)
-            self.publication.sensors(sensors.release(t), None if recorder is None else record)
+            self.publication.sensors(sensors.release(t), record)
 
     def _publish_terrain(self) -> None:
         """The soil model's terrain surface as a PointCloud2 in ``odom`` (REP 103), if there is a soil model."""

@@ -96,7 +96,7 @@ def _torque_limit(t: RunTime, value: float, _p: dict[str, Any]) -> None:
 def _fix_status(t: RunTime, value: str, _p: dict[str, Any] | None = None) -> None:
     t.settings.gnss_fix_status = value
     if t.sensors is not None:
-        t.sensors.set_fix_status(value)
+        t.sensors.set_fix_status(value, t.core.total_steps)
 
 
 def _frame(name: str) -> Apply:

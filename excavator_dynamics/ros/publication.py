@@ -166,16 +166,18 @@ class StatePublication:
             self.publishers[key] = node.create_publisher(_msg_class(topic.msgtype), topic.name, _qos(topic))
             self._sensor_raw[key] = self.publishers[key].handle.publish_raw
 
-    def sensors(self, samples: list, sent: Callable[[str, bytes], None] | None = None) -> None:
-        """Publish sensor samples (released together) as their CDR bytes: patched into templates of rosbags'
-        serialization (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the messages
-        msg_conversions.sensors builds), no message object; ``sent(topic key, CDR bytes)`` right after each
-        publish (a recorder keeps these bytes: no second serialization)."""
-        raw = self._sensor_raw
-        for key, data in self.sensor_encoder.encode(samples):
-            raw[key](data)
-            if sent is not None:
-                sent(key, data)
+    def sensors(self, released: list, sent: Callable[[str, bytes], None] | None = None) -> None:
+        """Publish sensor sample times released together (:meth:`SensorSuite.release`: each one group's
+        samples) as their CDR bytes: an IMU array's as its compiled call wrote them, the others patched into
+        templates of rosbags' serialization (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the
+        messages msg_conversions.sensors builds), no message object; ``sent(topic key, CDR bytes)`` right after
+        each publish (a recorder keeps these bytes: no second serialization)."""
+        raw, encode = self._sensor_raw, self.sensor_encoder.encode
+        for samples in released:
+            for key, data in encode(samples):
+                raw[key](data)
+                if sent is not None:
+                    sent(key, data)
 
     def terrain(self, points_m: np.ndarray, t_ns: int) -> None:
         """``~/terrain``: (N, 3) float32 points in the odom frame (REP 103)."""

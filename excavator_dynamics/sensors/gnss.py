@@ -14,8 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER
-from ..dynamics.kernel import workspace_size
+from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import GnssConfig
 from .kernel import antenna_enu
 from .noise import NormalDraws
@@ -74,9 +73,8 @@ class GnssReceiver:
         self.baseline_m = float(np.hypot(base[0], base[1]))
         (rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
         self._draws = NormalDraws(rng, 6)      # both antennas' east, north, up
-        self._kinematics = model.kinematics_arguments
-        self._ws = np.empty(workspace_size(model.dof))
-        self._qd = np.zeros(model.dof)          # the kinematics' speeds: the positions need none
+        self._p = model.bound_parameters       # its kinematics (no payload changes them)
+        self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
         self._enu = np.empty((len(self.points), 3))
         self.fix_status = fix_status
         #: the fixes' ENU variance diagonal by fix status (read-only: every fix of a status shares it)
@@ -89,18 +87,33 @@ class GnssReceiver:
             raise ValueError(f'gnss fix status must be one of {", ".join(STATUS_CODE)}, got {status!r}')
         self.fix_status = status
 
-    def antenna_enu(self, q: np.ndarray) -> np.ndarray | None:
-        """(2, 3) the antennas' phase centres in the datum's ENU (m), in one compiled call
-        (:func:`.kernel.antenna_enu`); None if q is not finite. The receiver's own array: read it at once."""
-        mode, ell, ell_c, axes = self._kinematics
-        if not antenna_enu(np.ascontiguousarray(q, dtype=float), self._qd, mode, ell, ell_c, axes, self._ws,
-                           self.points, self.enu_from_paper, self._enu):
+    def _given_state(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
+        """A record (step 0, period 1) of the given state (qd only checked: zeros if None)."""
+        n = self.model.dof
+        at_q, at_qd = record_offsets(n)[:2]
+        rec = self._given
+        rec[0, at_q:at_q + n] = q
+        rec[0, at_qd:at_qd + n] = 0.0 if qd is None else qd
+        return rec
+
+    def _enu_at(self, ring: np.ndarray, period: int, step: int) -> np.ndarray | None:
+        if not antenna_enu(ring, period, step, self._p, self.points, self.enu_from_paper, self._enu):
             return None
         return self._enu
 
-    def sample(self, stamp_ns: int, q: np.ndarray) -> list | None:
-        """The fixes of both antennas and the heading at ``q`` (None if q is not finite)."""
-        enu = self.antenna_enu(q)
+    def antenna_enu(self, q: np.ndarray, qd: np.ndarray | None = None) -> np.ndarray | None:
+        """(2, 3) the antennas' phase centres in the datum's ENU (m) at q, in one compiled call
+        (:func:`.kernel.antenna_enu`); None if the state is not finite. The receiver's own array: read it at once."""
+        return self._enu_at(self._given_state(q, qd), 1, 0)
+
+    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray | None = None) -> list | None:
+        """The fixes of both antennas and the heading at the given state (:meth:`take`)."""
+        return self.take(stamp_ns, self._given_state(q, qd), 1, 0)
+
+    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> list | None:
+        """The fixes of both antennas and the heading at the recorded physics step ``step`` (None, with no draw
+        taken, if the row holds another step or its state is not finite)."""
+        enu = self._enu_at(ring, period, step)
         if enu is None:
             return None
         status = self.fix_status

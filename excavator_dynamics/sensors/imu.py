@@ -18,16 +18,14 @@ from typing import NamedTuple, overload
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER, SensorInputs
-from ..dynamics.kernel import workspace_size
+from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import ImuConfig, ImuMount
-from .kernel import imu_measure, imu_measure_dynamics
+from .kernel import imu_constants, imu_measure
 from .noise import TriadBank, TriadErrors
 
 _OUT_CHUNK = 64         # samples' values allocated at once
 _NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
 _NO_SLOTS = np.zeros(0, dtype=np.int64)
-_NO_STAMPS = np.zeros((2, 0), dtype=np.int64)
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -64,9 +62,9 @@ class ImuMessages(NamedTuple):
 class ImuSamples(Sequence[ImuSample]):
     """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
     (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
-    wrote; on the simulator's path of an array that knows its messages (:meth:`ImuArray.write_messages`),
-    ``messages``: each IMU's message bytes (CDR), which that call wrote too, as memoryviews (else None). The
-    node's publication sends those, without making the m samples."""
+    wrote; of an array that knows its messages (:meth:`ImuArray.write_messages`), ``messages``: each IMU's
+    message bytes (CDR), which that call wrote too, as memoryviews (else None). The node's publication sends
+    those, without making the m samples."""
 
     __slots__ = ('array', 'messages', 'stamp_ns', 'values')
 
@@ -99,9 +97,9 @@ class ImuSamples(Sequence[ImuSample]):
 class ImuArray:
     """The IMUs of an :class:`ImuConfig`, on one model: their ideal values and their measurements.
 
-    A sample time costs one kinematics call and one compiled call (:func:`.kernel.imu_measure`) for all the
-    IMUs, their gyroscopes' and accelerometers' errors included (a :class:`~.noise.TriadBank`'s model, its
-    draws and state), whatever the number of IMUs.
+    A sample time costs one compiled call (:func:`.kernel.imu_measure`: the kinematics, the values, their
+    messages' bytes) for all the IMUs, their gyroscopes' and accelerometers' errors included (a
+    :class:`~.noise.TriadBank`'s model, its draws and state), whatever the number of IMUs.
     """
 
     def __init__(self, config: ImuConfig, model, seed: np.random.SeedSequence) -> None:
@@ -123,45 +121,44 @@ class ImuArray:
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
         # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
-        # chassis), R_BS^T
-        self._r = self.points - model.mass_centres_m[self.bodies]
-        self._r_sb = np.ascontiguousarray(np.transpose(self.r_bs, (0, 2, 1)))
-        self._g = float(model.params.gravity_m_s2)
-        self._kinematics = model.kinematics_arguments
-        self._ws = np.empty(workspace_size(model.dof))
-        self._qdd = np.empty(model.dof)         # the accelerations of the dynamics path (scratch)
+        # chassis), R_BS^T, with the triads' constants
+        self._imu = imu_constants(self.bodies, self.points - model.mass_centres_m[self.bodies],
+                                  np.transpose(self.r_bs, (0, 2, 1)), float(model.params.gravity_m_s2),
+                                  self.bank.matrix, self.bank.consts)
+        self._p = model.bound_parameters       # its kinematics (no payload changes them)
+        self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
         self._messages: ImuMessages | None = None
-        self._slots = (_NO_SLOTS, _NO_STAMPS)  # the messages' slots of the values and stamps (none without)
+        self._slots = _NO_SLOTS     # the messages' slots of the values, then of the stamps (none without)
         #: the next sample times' places, popped from the end: (values (2m, 3), the messages' float64 buffer,
-        #: its offset, the messages' views or None)
-        self._rows: list[tuple[np.ndarray, np.ndarray, int, tuple[memoryview, ...] | None]] = []
+        #: its offset, the sample time that reads them)
+        self._rows: list[tuple[np.ndarray, np.ndarray, int, ImuSamples]] = []
 
     def write_messages(self, messages: ImuMessages | None) -> None:
-        """From now on, write each sample time of the simulator's path (:meth:`sample_inputs`) into a copy of
-        ``messages``' template as well, in the same compiled call (:attr:`ImuSamples.messages`); None: no more."""
+        """From now on, write each sample time (:meth:`take`) into a copy of ``messages``' template as well, in
+        the same compiled call (:attr:`ImuSamples.messages`); None: no more."""
         self._messages = messages
-        self._slots = (_NO_SLOTS, _NO_STAMPS) if messages is None else (messages.f8_dst, messages.stamp_dst)
+        self._slots = (_NO_SLOTS if messages is None else
+                       np.concatenate([messages.f8_dst, np.ravel(messages.stamp_dst)]).astype(np.int64))
         self._rows = []
 
-    def _next_row(self) -> tuple[np.ndarray, np.ndarray, int, tuple[memoryview, ...] | None]:
-        """The next sample time's place: its values and its messages' bytes (:meth:`write_messages`), one of a
-        chunk allocated at once and never reused (so a sample's values and bytes stay its own): a list's pop
-        where a np.empty costs 15 µs after the physics thread's sleep (docs/performance.md)."""
-        rows = self._rows
-        if not rows:
-            values = np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3))
-            msg = self._messages
-            if msg is None:
-                rows = [(v, _NO_BYTES, 0, None) for v in values]
-            else:
-                n = len(msg.template)
-                buf = bytearray(msg.template * _OUT_CHUNK)
-                f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
-                rows = [(values[i], f8, i * n // 8, tuple(view[i * n + a:i * n + b] for a, b in msg.spans))
-                        for i in range(_OUT_CHUNK)]
-            rows.reverse()
-            self._rows = rows
-        return rows.pop()
+    def _chunk(self) -> list[tuple[np.ndarray, np.ndarray, int, ImuSamples]]:
+        """The next sample times' places (:attr:`_rows`): values and messages' bytes (:meth:`write_messages`)
+        allocated at once and never reused (so a sample's values and bytes stay its own), each with the
+        :class:`ImuSamples` that reads them: a list's pop where a np.empty costs 15 µs after the physics
+        thread's sleep (docs/performance.md)."""
+        values = np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3))
+        msg = self._messages
+        if msg is None:
+            rows = [(v, _NO_BYTES, 0, ImuSamples(self, 0, v)) for v in values]
+        else:
+            n = len(msg.template)
+            buf = bytearray(msg.template * _OUT_CHUNK)
+            f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
+            rows = [(values[i], f8, i * n // 8,
+                     ImuSamples(self, 0, values[i], tuple(view[i * n + a:i * n + b] for a, b in msg.spans)))
+                    for i in range(_OUT_CHUNK)]
+        rows.reverse()
+        return rows
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -172,59 +169,47 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
-    def _measure(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, errors: bool) -> np.ndarray | None:
-        """(2m, 3): the rates (rows 0..m-1) and the specific forces (m..2m-1) in each sensor frame, with the
-        errors or ideal: one compiled call (:func:`.kernel.imu_measure`, the kinematics included); None if
-        the state is not finite."""
-        out = self._next_row()[0]
+    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int, *, errors: bool = True
+             ) -> ImuSamples | None:
+        """Every IMU's measurement at the recorded physics step ``step`` (the sensors' record ``ring`` of
+        ``period``: the suite's), stamped ``stamp_ns``, in one compiled call (:func:`.kernel.imu_measure`),
+        which writes the messages' bytes too once :meth:`write_messages` told it where; with ``errors``, their
+        errors advance. None, with nothing advanced, if the row holds another step or its state is not finite."""
+        rows = self._rows
+        if not rows:
+            rows = self._rows = self._chunk()
+        place = rows.pop()
+        out, cdr, offset, samples = place
         bank = self.bank
-        f8 = np.ascontiguousarray
-        mode, ell, ell_c, axes = self._kinematics
-        draws, row = bank.next_draws() if errors else (bank.no_draws, 0)
-        ok = imu_measure(f8(q, dtype=float), f8(qd, dtype=float), f8(qdd, dtype=float), mode, ell, ell_c, axes,
-                         self._ws, self.bodies, self._r, self._r_sb, self._g, bank.matrix, bank.consts, bank.bias,
-                         draws, row, errors, out)
-        if not ok and errors:
-            bank.unused()
-        return out if ok else None
+        draws, draw = bank.next_draws() if errors else (bank.no_draws, -1)
+        if not imu_measure(ring, period, step, self._p, self._imu, bank.bias, draws, draw, out, cdr, self._slots,
+                           offset, stamp_ns):
+            if errors:
+                bank.unused()
+            rows.append(place)          # unused: the next sample time's
+            return None
+        samples.stamp_ns = stamp_ns
+        return samples
+
+    def _given_state(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """A record (step 0, period 1) of the given state."""
+        n = self.model.dof
+        at_q, at_qd, at_qdd = record_offsets(n)[:3]
+        rec = self._given
+        rec[0, at_q:at_q + n], rec[0, at_qd:at_qd + n], rec[0, at_qdd:at_qdd + n] = q, qd, qdd
+        return rec
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        both = self._measure(q, qd, qdd, False)
-        if both is None:
+        samples = self.take(0, self._given_state(q, qd, qdd), 1, 0, errors=False)
+        if samples is None:
             raise ValueError('ImuArray.ideal: the state (q, qd, qdd) is not finite')
         m = len(self.mounts)
-        return both[:m], both[m:]
+        return samples.values[:m], samples.values[m:]
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> ImuSamples | None:
-        """Every IMU's measurement at the state (q, qd, qdd), stamped ``stamp_ns``: their errors advance (None,
-        and nothing advanced, if the state is not finite)."""
-        values = self._measure(q, qd, qdd, True)
-        return None if values is None else ImuSamples(self, stamp_ns, values)
-
-    def sample_inputs(self, stamp_ns: int, x: SensorInputs) -> ImuSamples | None:
-        """:meth:`sample` at a simulation's inputs: at ``x.qdd``, or, with it None, at the accelerations of
-        ``x.dynamics`` (the bound model parameters, the actuators (4,), the tip force (3,)) in the same
-        compiled call (:func:`.kernel.imu_measure_dynamics`): the simulator's path (float64, C-contiguous
-        arrays), the suite's call, in as few Python calls as it takes (docs/performance.md)."""
-        if x.qdd is not None:
-            return self.sample(stamp_ns, x.q, x.qd, x.qdd)
-        if x.dynamics is None:
-            raise ValueError('ImuArray.sample_inputs: the inputs carry neither qdd nor the dynamics')
-        row = self._next_row()
-        out, cdr, offset, views = row
-        f8_dst, stamp_dst = self._slots
-        bank = self.bank
-        draws, draw = bank.next_draws()
-        p, actuators, tip_force = x.dynamics
-        sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        if not imu_measure_dynamics(p, x.q, x.qd, actuators, tip_force, self._ws, self.bodies, self._r, self._r_sb,
-                                    self._g, bank.matrix, bank.consts, bank.bias, draws, draw, out, self._qdd,
-                                    cdr, f8_dst, stamp_dst, offset, sec, nsec):
-            bank.unused()
-            self._rows.append(row)          # unused: the next sample time's
-            return None
-        return ImuSamples(self, stamp_ns, out, views)
+        """Every IMU's measurement at the given state (q, qd, qdd), stamped ``stamp_ns`` (:meth:`take`)."""
+        return self.take(stamp_ns, self._given_state(q, qd, qdd), 1, 0)
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

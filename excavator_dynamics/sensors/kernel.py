@@ -1,91 +1,108 @@
-"""The sensors' compiled calls, one a sample time. The IMU array's: every IMU's ideal angular rate and specific
-force from the recursive kinematics' terms, then every gyroscope's and accelerometer's errors
-(:class:`~.noise.TriadBank`'s model, the same operations in the same order). :func:`imu_measure` takes the
-accelerations; the simulator's path, :func:`imu_measure_dynamics`, computes them first, the forward dynamics
-the integrators evaluate, whose kinematics it then reads, and writes the values into their messages' bytes:
-one call instead of three (after a sleep of the physics
-thread each Python-level call costs tens of µs: docs/performance.md). :func:`antenna_enu`: the GNSS antennas'
-positions. These check that the state they read is finite (a divergence gives no samples). numba, compiled
-by ``excavator warm``'s ``sensors`` job; no ROS import."""
+"""The sensors' compiled calls, one a sample time, each reading the state of its physics step from the
+sensors' record (conventions.record_offsets), which the simulator's steps wrote. The IMU array's,
+:func:`imu_measure`: every IMU's ideal angular rate and specific force from the recursive kinematics' terms,
+then every gyroscope's and accelerometer's errors (:class:`~.noise.TriadBank`'s model, the same operations
+in the same order), written into their messages' bytes as well: one call a sample time (after a sleep of the
+physics thread each Python-level call costs tens of µs: docs/performance.md). :func:`antenna_enu`: the GNSS
+antennas' positions. These check that the row is the step's and the state finite (a divergence gives no
+samples). numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
 from __future__ import annotations
 
 import numpy as np
 
 from ..conventions import FloatArray
 from ..dynamics.jit import njit
-from ..dynamics.kernel import _accelerations_into, _kinematics_into
+from ..dynamics.kernel import _kinematics_into, workspace_size
+from ..dynamics.packing import unpack
+from ..dynamics.views import keep_alive, window
 
 #: the columns of :func:`imu_measure`'s ``consts`` (one row a triad)
 TURN_ON, PHI, GM_DRIVE, RW_STEP, SIGMA_WHITE, RANGE, RESOLUTION, NOISE = 0, 3, 4, 5, 6, 7, 8, 9
 CONST_COLUMNS = 10
 
 
-@njit(cache=True)
-def imu_measure(q: FloatArray, qd: FloatArray, qdd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray,
-                axes: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
-                gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray, draws: FloatArray,
-                row: int, errors: bool, out: FloatArray) -> bool:
-    """m IMUs' measurements into ``out`` (2m, 3): rows 0..m-1 the angular rates, m..2m-1 the specific forces,
-    each in its sensor frame.
+def imu_constants(bodies: np.ndarray, r: FloatArray, r_sb: FloatArray, gravity: float, matrix: FloatArray,
+                  consts: FloatArray) -> FloatArray:
+    """m IMUs' constants in one array, :func:`imu_measure`'s ``imu``: each IMU's body, its place ``r`` (m, 3)
+    from the body's mass centre, ``r_sb`` (m, 3, 3) = R_BS^T, gravity, and the 2m triads' ``matrix`` (2m, 3, 3)
+    and ``consts`` (2m, :data:`CONST_COLUMNS`)."""
+    return np.concatenate([np.ravel(r), np.ravel(r_sb), np.ravel(matrix), np.ravel(consts),
+                           np.asarray(bodies, dtype=float), [gravity]])
 
-    The recursive kinematics (``q``, ``qd`` and :attr:`ExcavatorModel.kinematics_arguments`: ``mode``, ``ell``,
-    ``ell_c``, ``axes``; into ``ws``, a workspace of ``workspace_size(n)``) as
-    :meth:`ExcavatorModel.point_motions` has them, and ``qdd``; IMU j on body ``bodies[j]`` at ``r[j]`` from
-    the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega (omega . r) - r |omega|^2 +
-    g (R_WB's last row). With ``errors``, each row's triad (``matrix``, ``consts``: :data:`TURN_ON` ...,
-    ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases, advanced in place; ``draws[row]``
-    (3, 2m, 3): this sample's standard normal draws of the drive, the walk and the white noise, in a block of
-    :meth:`~.noise.TriadBank.next_draws`): y = M x + turn-on +
-    biases + white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded.
-    False, with nothing measured or advanced, if q, qd or qdd is not finite (a divergence).
+
+@njit(cache=True)
+def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: FloatArray, bias: FloatArray,
+                draws: FloatArray, row: int, out: FloatArray, cdr: FloatArray, slots: np.ndarray, offset: int,
+                stamp_ns: int) -> bool:
+    """m IMUs' measurements of the recorded physics step ``step`` into ``out`` (2m, 3): rows 0..m-1 the angular
+    rates, m..2m-1 the specific forces, each in its sensor frame.
+
+    The state is the sensors' record's row of ``step`` in ``ring`` (conventions.record_offsets: q, qd, qdd;
+    row (step // period) % rows); the recursive kinematics are those of the model's bound parameters ``p``
+    (:meth:`ExcavatorModel.point_motions`'). ``imu``: the constants (:func:`imu_constants`): IMU j on body
+    ``bodies[j]`` at ``r[j]`` from the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega
+    (omega . r) - r |omega|^2 + g (R_WB's last row). With ``row`` >= 0, each row's triad errors (``matrix``,
+    ``consts``: :data:`TURN_ON` ..., ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases,
+    advanced in place; ``draws[row]`` (3, 2m, 3): this sample's standard normal draws of the drive, the walk
+    and the white noise, in a block of :meth:`~.noise.TriadBank.next_draws`): y = M x + turn-on + biases +
+    white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded. The
+    values also go into their messages' bytes: the float64 buffer ``cdr`` at ``offset``, at ``slots``' first
+    6m (C order of ``out``), the stamp's seconds and nanoseconds at the uint32 slots of its last 2m (m seconds,
+    then m nanoseconds) (an empty ``cdr``: none). False, with nothing measured or advanced, if the row holds
+    another step (not recorded) or q, qd or qdd is not finite (a divergence).
     """
+    width = ring.shape[1]
+    n = (width - 13) // 3
+    i = (step // period) % ring.shape[0]
+    if ring[i, 0] != step:
+        return False
+    at = i * width
+    q, qd, qdd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,)), window(ring, at + 1 + 2 * n, (n,))
     if not (_finite(q) and _finite(qd) and _finite(qdd)):
         return False
-    _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
-    _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
-    if errors:
+    m = out.shape[0] // 2
+    r, r_sb = window(imu, 0, (m, 3)), window(imu, 3 * m, (m, 3, 3))
+    matrix, consts = window(imu, 12 * m, (2 * m, 3, 3)), window(imu, 30 * m, (2 * m, CONST_COLUMNS))
+    bodies = window(imu, 50 * m, (m,))
+    args = unpack(p)
+    ws = np.empty(workspace_size(n))
+    _kinematics_into(q, qd, args[0], args[4], args[5], args[6], ws)
+    _ideal_into(ws, qdd, bodies, r, r_sb, imu[51 * m], out)
+    if row >= 0:
         _errors_into(matrix, consts, bias, draws[row], out)
-    return True
-
-
-@njit(cache=True)
-def imu_measure_dynamics(p: FloatArray, q: FloatArray, qd: FloatArray, actuators: FloatArray,
-                         tip_force: FloatArray, ws: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray,
-                         gravity: float, matrix: FloatArray, consts: FloatArray, bias: FloatArray,
-                         draws: FloatArray, row: int, out: FloatArray, qdd: FloatArray, cdr: FloatArray,
-                         f8_dst: np.ndarray, stamp_dst: np.ndarray, offset: int, sec: int, nsec: int) -> bool:
-    """:func:`imu_measure` with errors at the accelerations of the dynamics: qdd (into ``qdd``) from the bound
-    model ``p``, the actuators (slew torque, three cylinder forces) and the tip force held, as the
-    integrators' right-hand side has it (``dynamics.bound.actuator_accelerations``); the kinematics are those
-    its evaluation left in ``ws``. The values ``out`` also go into the messages' bytes: the float64 buffer
-    ``cdr`` at ``offset`` + its slots ``f8_dst`` (C order of ``out``), the stamp (``sec``, ``nsec``) at its
-    uint32 slots ``stamp_dst`` (2, m) (an empty ``cdr``: none). False, with nothing measured or advanced, if
-    q or qd is not finite."""
-    if not (_finite(q) and _finite(qd)):
-        return False
-    _accelerations_into(p, q, qd, actuators, tip_force, ws, qdd)
-    _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
-    _errors_into(matrix, consts, bias, draws[row], out)
     if cdr.shape[0]:
         values = out.reshape(-1)
-        for i in range(f8_dst.shape[0]):
-            cdr[offset + f8_dst[i]] = values[i]
+        for k in range(6 * m):
+            cdr[offset + slots[k]] = values[k]
         u4 = cdr.view(np.uint32)
-        for j in range(stamp_dst.shape[1]):
-            u4[2 * offset + stamp_dst[0, j]] = sec
-            u4[2 * offset + stamp_dst[1, j]] = nsec
+        sec, nsec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+        for j in range(m):
+            u4[2 * offset + slots[6 * m + j]] = sec
+            u4[2 * offset + slots[7 * m + j]] = nsec
+    keep_alive(ring)
+    keep_alive(imu)
     return True
 
 
 @njit(cache=True)
-def antenna_enu(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c: FloatArray, axes: FloatArray,
-                ws: FloatArray, points: FloatArray, enu_from_paper: FloatArray, out: FloatArray) -> bool:
-    """The GNSS antennas' phase centres in the datum's ENU into ``out`` (a, 3): ``points`` (a, 3) in the
-    platform's frame, placed by its pose from the recursive kinematics (O1 and R_W1, as
-    :meth:`ExcavatorModel.body_poses`), turned by ``enu_from_paper``. False if q is not finite."""
-    if not _finite(q):
+def antenna_enu(ring: FloatArray, period: int, step: int, p: FloatArray, points: FloatArray,
+                enu_from_paper: FloatArray, out: FloatArray) -> bool:
+    """The GNSS antennas' phase centres in the datum's ENU into ``out`` (a, 3) at the recorded physics step
+    ``step`` (:func:`imu_measure`'s record): ``points`` (a, 3) in the platform's frame, placed by its pose from
+    the recursive kinematics of ``p`` (O1 and R_W1, as :meth:`ExcavatorModel.body_poses`), turned by
+    ``enu_from_paper``. False if the row holds another step or q or qd is not finite."""
+    width = ring.shape[1]
+    n = (width - 13) // 3
+    i = (step // period) % ring.shape[0]
+    if ring[i, 0] != step:
         return False
-    _kinematics_into(q, qd, mode, ell, ell_c, axes, ws)
+    at = i * width
+    q, qd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,))
+    if not (_finite(q) and _finite(qd)):
+        return False
+    args = unpack(p)
+    ws = np.empty(workspace_size(n))
+    _kinematics_into(q, qd, args[0], args[4], args[5], args[6], ws)
     rot = ws[9:18].reshape((3, 3))          # body 1's rotation and origin in _kin_views' layout
     origin = ws[93:96]
     world = np.empty(3)
@@ -95,6 +112,7 @@ def antenna_enu(q: FloatArray, qd: FloatArray, mode: int, ell: FloatArray, ell_c
         for i in range(3):
             e = enu_from_paper
             out[j, i] = e[i, 0] * world[0] + e[i, 1] * world[1] + e[i, 2] * world[2]
+    keep_alive(ring)
     return True
 
 
@@ -121,7 +139,7 @@ def _ideal_into(ws: FloatArray, qdd: FloatArray, bodies: np.ndarray, r: FloatArr
     eps = np.empty(3)
     f = np.empty(3)
     for j in range(m):
-        b = bodies[j]
+        b = int(bodies[j])
         for i in range(3):
             e = 0.0
             a = 0.0

@@ -2,23 +2,29 @@
 
 Each group (the IMUs, the GNSS receiver, the hydraulic transducers) samples every ``period`` physics steps
 (its ``rate_hz`` in whole steps of the physics rate) at the state of that step, stamped with that step's sim
-time; a sample is released ``latency_s`` later (:meth:`release` at a publication hands out those due).
-The caller steps the simulation to each :meth:`next_due` step (the node's ``SteppedSimulation`` splits its
-batches there) and calls :meth:`sample` with the state's inputs; a publication at or after
-:attr:`next_release_ns` takes the samples due (:meth:`release`). Deterministic: one seed, the same values; the
-suite's whole random state is :meth:`state` (JSON-able) and :meth:`set_state`.
+time; a sample is released ``latency_s`` later, at the first publication then (:meth:`release`).
+
+The states come from the suite's record, :attr:`ring` (conventions.record_offsets): the simulator's steps
+write the state of each step that is a multiple of :attr:`period` into it (``Simulator.step``: in the
+soil's compiled steps, with no Python at the sample's step), or :meth:`record` does, from a given state. A
+group computes its samples from those rows when they are released, in the order they were taken, so that a
+sample time costs one Python call in all, where the node publishes it; what changes the samples to come
+(:meth:`set_fix_status`) or reads the random state (:meth:`state`) first computes the samples recorded up to
+its step (:meth:`flush`). Deterministic: one seed, the same values; the suite's whole random state is
+:meth:`state` (JSON-able) and :meth:`set_state`.
 """
 from __future__ import annotations
 
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any, NamedTuple
+from fractions import Fraction
+from typing import Any
 
 import numpy as np
 
 from ..config import ConfigError
-from ..conventions import SensorInputs
+from ..conventions import SensorInputs, record_offsets, record_width
 from .config import SensorConfig
 from .gnss import GnssReceiver
 from .imu import ImuArray
@@ -37,11 +43,17 @@ def period_steps(rate_hz: float, physics_rate_hz: float, field: str) -> int:
     return n
 
 
-class _Group(NamedTuple):
-    name: str
-    period: int
-    latency_ns: int
-    sample: Callable[[int, SensorInputs], Sequence[Any] | None]       # None: the state is not finite
+class _Group:
+    """One group's schedule: its next sample time (the step, the time it is due for release)."""
+
+    __slots__ = ('latency_ns', 'name', 'next_release_ns', 'next_step', 'period', 'take')
+
+    def __init__(self, name: str, period: int, latency_ns: int,
+                 take: Callable[[int, np.ndarray, int, int], Sequence[Any] | None]) -> None:
+        #: take(stamp ns, ring, period, step): the group's samples of a recorded step (None: not taken)
+        self.name, self.period, self.latency_ns, self.take = name, period, latency_ns, take
+        self.next_step = 0
+        self.next_release_ns = latency_ns
 
 
 class SensorSuite:
@@ -50,7 +62,8 @@ class SensorSuite:
     Args:
         config: the parsed ``sensors:`` section.
         model: the ExcavatorModel (its kinematics, which no payload changes: the Simulator's model).
-        physics_rate_hz: the physics rate (each sensor's rate must divide it).
+        physics_rate_hz: the physics rate (each sensor's rate must divide it); the stamps are its steps' sim
+            times in whole nanoseconds, as the node's clock (the rate as a fraction of denominator <= 1000).
         hydraulic: the simulator has the hydraulic circuit (the transducers need it).
         fix_status: the GNSS fix status at start (fix, float, none).
     """
@@ -60,6 +73,8 @@ class SensorSuite:
         self.config = config
         self.model = model
         self.physics_rate_hz = float(physics_rate_hz)
+        rate = Fraction(self.physics_rate_hz).limit_denominator(1000)
+        self._ns_num, self._ns_den = 1_000_000_000 * rate.denominator, rate.numerator
         root = np.random.SeedSequence(config.seed)
         imu_seed, gnss_seed, hyd_seed = root.spawn(3)
         self.imus = self.gnss = self.transducers = None
@@ -69,31 +84,34 @@ class SensorSuite:
             self.imus = imus = ImuArray(c.imu, model, imu_seed)
             groups.append(_Group('imu', period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
-                                 round(c.imu.latency_s * 1e9), imus.sample_inputs))
+                                 round(c.imu.latency_s * 1e9), imus.take))
         if c.gnss.enabled:
             gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
             groups.append(_Group('gnss', period_steps(c.gnss.rate_hz, physics_rate_hz,
                                                       f'{c.source}: sensors.gnss.rate_hz'),
-                                 round(c.gnss.latency_s * 1e9), lambda t, x: gnss.sample(t, x.q)))
+                                 round(c.gnss.latency_s * 1e9), gnss.take))
         if c.hydraulic.enabled and hydraulic:
-            transducers = self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
-
-            def sample_hydraulic(t: int, x: SensorInputs) -> list[Any] | None:
-                if x.chamber_pressures_pa is None or x.cylinder_lengths_m is None:
-                    raise ValueError('hydraulic sensors: the inputs carry no chamber pressures or cylinder lengths')
-                if not math.isfinite(x.q @ x.qd + x.chamber_pressures_pa.sum() + x.pump_pressure_pa):
-                    return None
-                return transducers.sample(t, x.chamber_pressures_pa, x.pump_pressure_pa, x.cylinder_lengths_m)
+            self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
             groups.append(_Group('hydraulic', period_steps(c.hydraulic.rate_hz, physics_rate_hz,
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
-                                 round(c.hydraulic.latency_s * 1e9), sample_hydraulic))
+                                 round(c.hydraulic.latency_s * 1e9), self._take_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
-        #: (release time ns, a group's samples), in release order
+        #: the record's period: the steps every group samples at are multiples of it (0: no group)
+        self.period = math.gcd(*(g.period for g in groups)) if groups else 0
+        #: the sensors' record (conventions.record_offsets), sized by :meth:`attach`
+        self.ring = np.empty((0, record_width(model.dof)))
+        self._reserve(1)
+        #: (release time ns, a group's samples) computed ahead of their release (:meth:`flush`), in release order
         self._pending: deque[tuple[int, Sequence[Any]]] = deque()
-        #: the first pending sample's release time ns (a large number if none): a publication checks it alone
+        #: the first sample time's release time ns: a publication checks it alone
         self.next_release_ns = _NEVER
-        self.sample_count = 0
-        self.dropped_count = 0
+        self._update_next()
+        self.sample_count = 0           # the groups' sample times taken
+        self.dropped_count = 0          # ... and not taken: a state not finite, or a step not recorded
+
+    def stamp_ns(self, step: int) -> int:
+        """The sim time of physics step ``step``, whole nanoseconds (as the node's clock)."""
+        return step * self._ns_num // self._ns_den
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -120,73 +138,119 @@ class SensorSuite:
             frames += [(f'gnss_{name}', 'platform', xyz, np.zeros(3)) for name, xyz in self.config.gnss.antennas]
         return frames
 
-    # -- the schedule --------------------------------------------------------------------------------
+    # -- the record and the schedule -----------------------------------------------------------------
+    def _reserve(self, batch: int) -> None:
+        """A record that holds every row not yet released: a sample's latency and two batches of steps."""
+        if not self.period:
+            return
+        longest = max(-(-g.latency_ns * self._ns_den // self._ns_num) for g in self.groups)
+        rows = max(8, (longest + 2 * batch) // self.period + 4)
+        if rows > self.ring.shape[0]:
+            self.ring = np.full((rows, self.ring.shape[1]), -1.0)       # step -1: no row recorded
+
+    def attach(self, step: int, batch: int) -> None:
+        """A simulation records into :attr:`ring` from ``step`` on, in batches of up to ``batch`` steps
+        (``SteppedSimulation.sampler``): each group's next sample is its first step after ``step``."""
+        self._reserve(batch)
+        for g in self.groups:
+            g.next_step = (step // g.period + 1) * g.period
+            g.next_release_ns = self.stamp_ns(g.next_step) + g.latency_ns
+        self._update_next()
+
+    def detach(self) -> None:
+        """No simulation records into :attr:`ring` any more: no sample time is released from it (those
+        computed ahead still are) until :meth:`attach`."""
+        for g in self.groups:
+            g.next_release_ns = _NEVER
+        self._update_next()
+
     def due(self, step: int) -> bool:
+        """Whether a group samples at ``step``."""
         return any(step % g.period == 0 for g in self.groups)
 
-    def next_due(self, step: int) -> int:
-        """The first step after ``step`` at which a group samples (a large number if none ever does)."""
-        best = _NEVER
-        for g in self.groups:           # a loop: a generator's min costs twice as much after a sleep
-            nxt = (step // g.period + 1) * g.period
-            if nxt < best:
-                best = nxt
-        return best
+    def record(self, step: int, inputs: SensorInputs) -> None:
+        """Record a given state as physics step ``step`` (offline: what the simulator's steps write), if a
+        group samples there; its samples are computed when released. Rows are reused after the record's
+        length (:attr:`ring`): release them in time."""
+        if not self.due(step):
+            return
+        n = self.model.dof
+        at_q, at_qd, at_qdd, chambers, pump, lengths = record_offsets(n)
+        row = self.ring[(step // self.period) % self.ring.shape[0]]
+        row[0] = step
+        row[at_q:at_q + n], row[at_qd:at_qd + n], row[at_qdd:at_qdd + n] = inputs.q, inputs.qd, inputs.qdd
+        if inputs.chamber_pressures_pa is not None:
+            row[chambers:chambers + 8] = np.ravel(inputs.chamber_pressures_pa)
+        row[pump] = inputs.pump_pressure_pa
+        if inputs.cylinder_lengths_m is not None:
+            row[lengths:lengths + 3] = inputs.cylinder_lengths_m
 
-    def sample(self, step: int, stamp_ns: int, inputs: Callable[[], SensorInputs]) -> int:
-        """Sample the groups due at ``step`` (``inputs()`` is called once, if any is); returns how many
-        samples were taken. A state that is not finite (a divergence) gives none: a group's sample is None
-        then (each checks what it reads, in its compiled call)."""
-        x = None
-        n = 0
-        pending = self._pending
-        mark = len(pending)
-        unordered = False
-        for g in self.groups:
-            if step % g.period:
-                continue
-            if x is None:
-                x = inputs()
-            samples = g.sample(stamp_ns, x)
-            if samples is None:                     # not finite: none of this step's samples
-                while len(pending) > mark:
-                    pending.pop()
+    def _take_hydraulic(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> list[Any] | None:
+        row = ring[(step // period) % ring.shape[0]]
+        n = self.model.dof
+        at_q, at_qd, _, chambers, pump, lengths = record_offsets(n)
+        if row[0] != step or not math.isfinite(float(row[at_q:at_qd + n].sum() + row[chambers:pump + 1].sum())):
+            return None
+        assert self.transducers is not None
+        return self.transducers.sample(stamp_ns, row[chambers:chambers + 8].reshape(4, 2), float(row[pump]),
+                                       row[lengths:lengths + 3].copy())
+
+    def _compute(self, g: _Group, now_ns: int, last_step: int, out: list[Any], pending: bool) -> None:
+        """Group g's sample times released by ``now_ns`` and taken by step ``last_step``, computed from their
+        recorded rows into ``out`` (with their release times, if ``pending``); the schedule on. A row that
+        holds another step or a state not finite gives none (counted)."""
+        ring, period, num, den, latency, take = self.ring, self.period, self._ns_num, self._ns_den, g.latency_ns, g.take
+        step, release = g.next_step, g.next_release_ns
+        while release <= now_ns and step <= last_step:
+            samples = take(release - latency, ring, period, step)
+            if samples is None:
                 self.dropped_count += 1
-                return 0
-            release = stamp_ns + g.latency_ns
-            if pending and pending[-1][0] > release:
-                unordered = True
-            pending.append((release, samples))          # a group's samples leave together
-            n += len(samples)
-        if unordered:           # a stable sort: samples released at the same time keep their order
-            self._pending = pending = deque(sorted(pending, key=lambda item: item[0]))
-        if pending:
-            self.next_release_ns = pending[0][0]
-        self.sample_count += n
-        return n
+            else:
+                self.sample_count += 1
+                out.append((release, samples) if pending else samples)
+            step += g.period
+            release = step * num // den + latency
+        g.next_step, g.next_release_ns = step, release
 
-    def release(self, now_ns: int) -> Sequence[Any]:
-        """The samples whose latency has passed at ``now_ns``, oldest release first (one group's sample time
-        alone: that group's own sequence, e.g. an :class:`~.imu.ImuSamples`)."""
+    def _update_next(self) -> None:
+        best = self._pending[0][0] if self._pending else _NEVER
+        for g in self.groups:           # a loop: a generator's min costs twice as much after a sleep
+            if g.next_release_ns < best:
+                best = g.next_release_ns
+        self.next_release_ns = best
+
+    def release(self, now_ns: int) -> list[Sequence[Any]]:
+        """The sample times whose latency has passed at ``now_ns``, each one group's samples (the IMUs': an
+        :class:`~.imu.ImuSamples`), oldest first within a group, computed now from their recorded rows."""
+        out: list[Any] = []
         pending = self._pending
-        if not pending or pending[0][0] > now_ns:
-            return []
-        first = pending.popleft()[1]
-        out: Sequence[Any] = first
-        if pending and pending[0][0] <= now_ns:
-            out = list(first)
-            while pending and pending[0][0] <= now_ns:
-                out.extend(pending.popleft()[1])
-        self.next_release_ns = pending[0][0] if pending else _NEVER
+        while pending and pending[0][0] <= now_ns:
+            out.append(pending.popleft()[1])
+        for g in self.groups:
+            if g.next_release_ns <= now_ns:
+                self._compute(g, now_ns, _NEVER, out, False)
+        self._update_next()
         return out
 
-    def set_fix_status(self, status: str) -> None:
+    def flush(self, step: int) -> None:
+        """Compute every sample time recorded up to ``step`` now (they are released at their times)."""
+        pending: list[Any] = list(self._pending)
+        for g in self.groups:
+            self._compute(g, _NEVER, step, pending, True)
+        self._pending = deque(sorted(pending, key=lambda item: item[0]))    # stable: a group's order kept
+        self._update_next()
+
+    def set_fix_status(self, status: str, step: int) -> None:
+        """The GNSS fix status of the samples after physics step ``step`` (those up to it are computed first)."""
+        self.flush(step)
         if self.gnss is not None:
             self.gnss.set_fix_status(status)
 
     # -- the random state (replay) -----------------------------------------------------------------------
-    def state(self) -> dict:
-        """Everything random about the suite now (generators, biases, the fix status), JSON-able."""
+    def state(self, step: int) -> dict:
+        """Everything random about the suite after the samples up to physics step ``step`` (computed first):
+        generators, biases, the fix status; JSON-able."""
+        self.flush(step)
         return {'imu': None if self.imus is None else self.imus.state(),
                 'gnss': None if self.gnss is None else self.gnss.state(),
                 'hydraulic': None if self.transducers is None else self.transducers.state()}

@@ -79,6 +79,7 @@ def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, step
                     out_payload: FloatArray) -> None:
     """Cases first..last-1 of a rollout (see :func:`rollout`): the Simulator's step, case by case."""
     base_mass, base_com, base_inertia = base[0], base[1], base[2]
+    no_record = np.zeros((1, 1))                      # no sensors' record (period 0)
     for i in range(first, last):
         case_bound = bound.copy()                     # the case's own masses and inertias
         case = unpack(case_bound)
@@ -111,7 +112,7 @@ def _rollout_kernel(first: int, last: int, q0: FloatArray, qd0: FloatArray, step
             if soil_on:
                 q, qd, payload_model = _coupled_steps_kernel(q, qd, dt_s, 1, t, act, tip, grid, prm, state, out,
                                                              case_bound, density, payload_centre, base,
-                                                             payload_model)
+                                                             payload_model, no_record, 0, 0)
                 out_payload[i, t + 1] = state[_S_PAYLOAD] * density
             else:
                 q, qd = k.rk4_steps(case_bound, q, qd, dt_s, 1, act, tip)

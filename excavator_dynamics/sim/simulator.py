@@ -10,7 +10,8 @@ from typing import Protocol
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray, SensorInputs
+from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray, record_offsets
+from ..dynamics import bound
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel, ModelData
 from ..dynamics.packing import unpack
@@ -35,8 +36,8 @@ class SoilCoupling(Protocol):
                            bucket_rotation: np.ndarray) -> np.ndarray: ...
 
     def steps_with(self, data: ModelData, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
-                   first_step: int, actuators: np.ndarray,
-                   tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+                   first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray, ring: np.ndarray = ...,
+                   period: int = 0, record_from: int = 0) -> tuple[np.ndarray, np.ndarray]: ...
 
     def reset(self) -> None: ...
 
@@ -276,8 +277,45 @@ class Simulator:
         return self.data.loaded.static_actuator_forces(self.q)
 
     # -- stepping -------------------------------------------------------------------------------------
-    def step(self, n: int = 1) -> None:
-        """Advance n physics steps of fixed RK4 with the current command."""
+    def step(self, n: int = 1, ring: FloatArray | None = None, period: int = 0, record_from: int = 0) -> None:
+        """Advance n physics steps of fixed RK4 with the current command.
+
+        With ``ring``, the sensors' record (conventions.record_offsets; a SensorSuite's): each step after these
+        steps' start that is a multiple of ``period`` on the sensors' count (``record_from`` before the first,
+        the count across resets) gets its state written into row (step // period) % rows: in the soil's
+        compiled steps (force actuation, the default), else between steps split there (:meth:`record_state`).
+        The same steps, the same bits, with or without the record."""
+        if ring is None or period <= 0:
+            self._advance(n)
+            return
+        if self.soil is not None and self.hydraulics is None:
+            self.q, self.qd = self.soil.steps_with(self.data, self.q, self.qd, self.dt_s, n, self.step_count,
+                                                   self._actuators, self._tip_force, ring, period, record_from)
+            self.step_count += n
+            return
+        at, end = record_from, record_from + n
+        nxt = (at // period + 1) * period
+        while nxt <= end:
+            self._advance(nxt - at)
+            self.record_state(ring, period, nxt)
+            at, nxt = nxt, nxt + period
+        if at < end:
+            self._advance(end - at)
+
+    def record_state(self, ring: FloatArray, period: int, step: int) -> None:
+        """The sensors' record of the state now as step ``step`` (a multiple of ``period``), with the circuit's
+        pressures and the cylinder lengths under hydraulic actuation (see :meth:`step`)."""
+        bound.record_state(self.data.loaded.bound_parameters, self.q, self.qd, self._actuators, self._tip_force,
+                           ring, period, step)
+        h = self.hydraulics
+        if h is not None:
+            _, _, _, chambers, pump, lengths = record_offsets(self.model.dof)
+            row = ring[(step // period) % ring.shape[0]]
+            row[chambers:chambers + 8] = h.chamber_pressures_pa.reshape(-1)
+            row[pump] = h.pump_pressure_pa
+            row[lengths:lengths + 3] = self.model.cylinder_lengths(self.q)
+
+    def _advance(self, n: int) -> None:
         m = self.data.loaded
         hyd = self.hydraulics
         if self.soil is None and hyd is not None:
@@ -323,16 +361,6 @@ class Simulator:
         return Snapshot(self.step_count * self.dt_s, self.step_count,  # type: ignore[call-arg]
                         *[values[at] for at in _OUTPUT_SLICES],  # type: ignore[arg-type]
                         depth, payload, **(self._hydraulic_outputs() if self.hydraulics is not None else {}))  # type: ignore[arg-type]
-
-    def sensor_inputs(self) -> SensorInputs:
-        """What the sensors (excavator_dynamics.sensors) read now: the state, the inputs of its accelerations
-        (the IMUs compute them: :attr:`SensorInputs.dynamics`), the circuit's pressures and the cylinder
-        lengths. The simulator's own arrays: read them before the next step."""
-        h = self.hydraulics
-        return SensorInputs(self.q, self.qd, None, None if h is None else h.chamber_pressures_pa,
-                            0.0 if h is None else h.pump_pressure_pa,
-                            None if h is None else self.model.cylinder_lengths(self.q),
-                            (self.data.loaded.bound_parameters, self._actuators, self._tip_force))
 
     def _hydraulic_outputs(self) -> dict[str, object]:
         h = self.hydraulics

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from fractions import Fraction
 from typing import Protocol
 
-from ..conventions import DIVERGENCE_POLICIES, FloatArray, SensorInputs
+from ..conventions import DIVERGENCE_POLICIES, FloatArray
 from .command_policy import CommandPolicy, divergence
 from .simulator import Simulator
 
@@ -18,12 +18,16 @@ Pending = Callable[[int], 'tuple[float | None, FloatArray | None, FloatArray | N
 
 
 class Sampler(Protocol):
-    """What samples the sensors at physics steps (counted across resets, as :attr:`SteppedSimulation.total_steps`):
-    at each step :meth:`next_due` names, stamped with its sim time, from the simulator's inputs then (a
-    :class:`~excavator_dynamics.sensors.SensorSuite`)."""
+    """What the sensors read of the simulation (a :class:`~excavator_dynamics.sensors.SensorSuite`): a
+    record of the state at each physics step that is a multiple of :attr:`period` (counted across resets, as
+    :attr:`SteppedSimulation.total_steps`), which the simulator's steps write into :attr:`ring`
+    (conventions.record_offsets); the sampler computes its samples from it when they are released."""
 
-    def next_due(self, step: int) -> int: ...
-    def sample(self, step: int, stamp_ns: int, inputs: Callable[[], SensorInputs]) -> int: ...
+    ring: FloatArray
+    period: int
+
+    def attach(self, step: int, batch: int) -> None: ...
+    def detach(self) -> None: ...
 
 
 class SteppedSimulation:
@@ -39,8 +43,9 @@ class SteppedSimulation:
         publish_terrain: called when a terrain period of sim time has passed (``terrain_steps``).
         on_timeout, on_divergence: told of a command timeout, and of a divergence (with |qd|).
         speed_limit: the divergence bound on |qd|; ``divergence_policy``: ``reset`` or ``pause``.
-        sampler: the sensors (:class:`Sampler`, the node's SensorSuite), or None: a batch's steps are split at
-            each step it is due, where it samples. Settable at any time.
+        sampler: the sensors (:class:`Sampler`, the node's SensorSuite), or None: a batch's steps write the
+            states it records (told the steps from now and the batch when set, and when replaced). Settable at
+            any time.
     """
 
     def __init__(self, sim: Simulator, policy: CommandPolicy, *, rate_hz: Fraction, steps_per_publish: int,
@@ -63,6 +68,7 @@ class SteppedSimulation:
         self.divergence_count = 0
         self._pending, self._publish, self._publish_terrain = pending, publish, publish_terrain
         self._on_timeout, self._on_divergence = on_timeout, on_divergence
+        self._sampler: Sampler | None = None
         self.sampler = sampler
 
     @property
@@ -71,8 +77,12 @@ class SteppedSimulation:
 
     @sampler.setter
     def sampler(self, sampler: Sampler | None) -> None:
+        old = self._sampler
+        if old is not None and old is not sampler:
+            old.detach()
         self._sampler = sampler
-        self._next_sample = -1        # the sampler's next step, once asked (an int: a batch checks it alone)
+        if sampler is not None:
+            sampler.attach(self.total_steps, self.steps_per_publish)
 
     @property
     def total_steps(self) -> int:
@@ -122,18 +132,8 @@ class SteppedSimulation:
         sampler = self._sampler
         if sampler is None:
             self.sim.step(k)
-        else:                           # split at the sensors' steps: the same steps, the same bits
-            end, at, nxt = before + k, before, self._next_sample
-            if nxt <= at:               # not asked yet
-                nxt = sampler.next_due(at)
-            while nxt <= end:
-                self.sim.step(nxt - at)
-                at = nxt
-                sampler.sample(at, self.time_ns(at), self.sim.sensor_inputs)
-                nxt = sampler.next_due(at)
-            self._next_sample = nxt
-            if at < end:
-                self.sim.step(end - at)
+        else:                           # the same steps, the same bits, the sensors' states recorded
+            self.sim.step(k, sampler.ring, sampler.period, before)
         speed = divergence(self.sim, self.speed_limit)
         if speed is not None:
             self.divergence_count += 1

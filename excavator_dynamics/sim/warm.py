@@ -94,19 +94,21 @@ def run_job(name: str) -> float:
         q = model.state_from_joints()
         qd = np.zeros_like(q)
         if name == 'sensors':                              # the sensors' kernels and the kinematics they read
-            from ..conventions import SensorInputs
+            from ..conventions import record_width
+            from ..dynamics import bound
             from ..sensors import parse_sensors
             from ..sensors.imu import ImuArray, ImuMessages
             from ..sensors.kernel import antenna_enu
             imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
             imus.sample(0, q, qd, qd)
-            m = len(imus.mounts)          # the simulator's path, writing into its messages' bytes (CDR)
+            m = len(imus.mounts)          # writing into its messages' bytes (CDR)
             imus.write_messages(ImuMessages(bytes(48 * m), np.arange(6 * m), np.arange(6 * m, 8 * m).reshape(2, m),
                                             tuple((0, 8) for _ in range(m))))
-            imus.sample_inputs(0, SensorInputs(q, qd, None, None, 0.0, None,
-                                               (model.bound_parameters, np.zeros(4), np.zeros(3))))
-            antenna_enu(q, qd, *model.kinematics_arguments, np.empty(k.workspace_size(q.shape[0])), np.zeros((2, 3)),
-                        np.eye(3), np.empty((2, 3)))       # the GNSS's (without pyproj, which it calls)
+            imus.sample(0, q, qd, qd)
+            ring = np.zeros((1, record_width(q.shape[0])))
+            bound.record_state(model.bound_parameters, q, qd, np.zeros(4), np.zeros(3), ring, 1, 0)
+            antenna_enu(ring, 1, 0, model.bound_parameters, np.zeros((2, 3)), np.eye(3),
+                        np.empty((2, 3)))       # the GNSS's (without pyproj, which it calls)
             continue
         if name == 'control':
             model.inverse_dynamics(q, qd, qd, tip_force_n=np.zeros(3))

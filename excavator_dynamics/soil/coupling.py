@@ -100,14 +100,15 @@ if TYPE_CHECKING:
 #: The bucket's mass in the dynamics follows the soil in it in steps of this much (kg): a cut adds grams a
 #: step, and re-forming the bucket's inertia every step would cost more than the soil model itself.
 PAYLOAD_RESOLUTION_KG = 0.1
+_NO_RECORD = np.zeros((1, 1))    # no sensors' record (period 0: never written)
 
 
 @njit(cache=True)
 def _coupled_steps_kernel(q: FloatArray, qd: FloatArray, dt_s: float, steps: int, first_step: int,
                           actuators: FloatArray, tip_force: FloatArray, grid: FloatArray, prm: FloatArray,
                           state: FloatArray, out: FloatArray, bound: FloatArray, density: float, centre: FloatArray,
-                          base: tuple[float, FloatArray, FloatArray], payload_kg: float
-                          ) -> tuple[FloatArray, FloatArray, float]:
+                          base: tuple[float, FloatArray, FloatArray], payload_kg: float, ring: FloatArray,
+                          period: int, record_from: int) -> tuple[FloatArray, FloatArray, float]:
     """``steps`` physics steps of machine and soil in one compiled call, each: the RK4 step with the
     set-valued resistance decided at its start and held over it (:func:`~.stall._soil_rk4_step`: the tip
     sticks or slides), the edge cutting or the bucket dumping at the step's start state
@@ -120,7 +121,10 @@ def _coupled_steps_kernel(q: FloatArray, qd: FloatArray, dt_s: float, steps: int
     bucket mass, centre and inertia the payload rewrites in place from ``base`` (the bucket's own mass,
     centre and inertia; eq. (13)'s V4 plus a point mass at ``centre``, bucket frame); ``payload_kg`` is the
     payload the model holds now. Step i (from 0) starts at sim time (first_step + i) dt_s, the ``paper``
-    model's clock. Returns (q, qd, the payload the model holds after the steps, kg).
+    model's clock. The sensors' record (``ring``, ``period``: ``Simulator.step``) gets the state after step i,
+    step ``record_from + i + 1`` on the sensors' count, where that is a multiple of ``period`` (> 0), with its
+    accelerations at the force of step i and the payload after it. Returns (q, qd, the payload the model holds
+    after the steps, kg).
     """
     args = _unpack(bound)             # the model's arrays as unowned views into `bound`
     base_mass, base_com, base_inertia = base
@@ -151,6 +155,7 @@ def _coupled_steps_kernel(q: FloatArray, qd: FloatArray, dt_s: float, steps: int
             _kernel.add_point_mass(args[2], args[5], args[3], 4, base_mass, base_com, base_inertia, payload,
                                    centre)
             payload_kg = payload
+        _kernel._record_into(bound, q_now, qd_now, actuators, tip_force, kin, ring, period, record_from + i + 1)
     if steps > 0:                     # the last step's work, at K's place after it
         pe, ve, re = window(end, 0, (3,)), window(end, 3, (3,)), window(end, 6, (3, 3))
         _kernel._tip_state_into(q_now, qd_now, args[0], args[4], args[5], args[6], args[7], kin, pe, ve, re)
@@ -394,7 +399,8 @@ class SoilModel:
         )
 
     def steps_with(self, data: ModelData, q: np.ndarray, qd: np.ndarray, dt_s: float, steps: int,
-                   first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   first_step: int, actuators: np.ndarray, tip_force_n: np.ndarray, ring: np.ndarray = _NO_RECORD,
+                   period: int = 0, record_from: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """``steps`` physics steps of `data`'s model with its payload (``data.loaded``) coupled to the soil in one
         compiled call (the simulator's path): each an RK4 step with the set-valued resistance decided at its start
         and held over it (the tip sticks while the soil can hold what pushes it, slides against F_w otherwise:
@@ -405,6 +411,8 @@ class SoilModel:
         Args:
             first_step: the steps done before these (step i starts at (first_step + i) dt_s: the ``paper``
                 model's clock).
+            ring, period, record_from: the sensors' record of the steps that are multiples of ``period`` (0:
+                none), counted from ``record_from`` (``Simulator.step``).
 
         Returns:
             (q, qd) after the steps.
@@ -413,7 +421,7 @@ class SoilModel:
         q, qd, payload = _coupled_steps_kernel(
             q, qd, dt_s, steps, first_step, actuators, tip_force_n, self.terrain.heights, self._prm, self._state,
             self._out, data.loaded.bound_parameters, self._density, self.payload_centre_m,
-            (p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4]), data.payload_mass_kg)
+            (p.mass_kg[4], p.com_m[4], p.inertia_kg_m2[4]), data.payload_mass_kg, ring, period, record_from)
         if payload != data.payload_mass_kg:    # the kernel re-formed the inertia: the data's record of it
             data.set_payload(payload, self.payload_centre_m)
         return q, qd
