@@ -368,6 +368,8 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
         for s, (key, data) in zip(imus, encoder.encode(imus), strict=True):
             assert key == s.key and data == encoder.serialize(s), (key, s)
             n += 1
+        if imus.messages is not None:        # the bytes the IMUs' compiled call wrote (what the node publishes)
+            assert [bytes(v) for v in imus.messages] == [encoder.serialize(s) for s in imus]
         samples = list(imus)                # the samples one by one: the encoder's templates
         if i % 3 == 0:
             samples += suite.gnss.sample(stamp, q(t))

@@ -487,12 +487,10 @@ class SensorEncoder:
 
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
         """``[(topic key, CDR bytes)]`` of samples released together, in their order. An IMU array's
-        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time: its ``messages``, which the
-        sampling wrote (the first one teaches the array their layout, ``_teach``)."""
+        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time teaches the array their layout
+        (``_teach``), once: its later sample times write their own bytes (``ImuSamples.messages``, what the
+        node publishes)."""
         if type(samples).__name__ == 'ImuSamples':
-            views = samples.messages
-            if views is not None:
-                return list(zip(samples.array.keys, map(bytes, views)))
             if samples.array not in self._taught:
                 self._teach(samples)
             samples = list(samples)

@@ -168,16 +168,22 @@ class StatePublication:
 
     def sensors(self, released: list, sent: Callable[[str, bytes], None] | None = None) -> None:
         """Publish sensor sample times released together (:meth:`SensorSuite.release`: each one group's
-        samples) as their CDR bytes: an IMU array's as its compiled call wrote them, the others patched into
-        templates of rosbags' serialization (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the
-        messages msg_conversions.sensors builds), no message object; ``sent(topic key, CDR bytes)`` right after
-        each publish (a recorder keeps these bytes: no second serialization)."""
+        samples) as their CDR bytes: an IMU array's as its compiled call wrote them (``ImuSamples.messages``),
+        the others patched into templates of rosbags' serialization
+        (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the messages msg_conversions.sensors builds),
+        no message object; ``sent(topic key, CDR bytes)`` right after each publish (a recorder keeps these
+        bytes: no second serialization)."""
         raw, encode = self._sensor_raw, self.sensor_encoder.encode
         for samples in released:
-            for key, data in encode(samples):
+            views = getattr(samples, 'messages', None)
+            pairs = encode(samples) if views is None else zip(samples.array.keys, map(bytes, views))
+            if sent is None:
+                for key, data in pairs:
+                    raw[key](data)
+                continue
+            for key, data in pairs:
                 raw[key](data)
-                if sent is not None:
-                    sent(key, data)
+                sent(key, data)
 
     def terrain(self, points_m: np.ndarray, t_ns: int) -> None:
         """``~/terrain``: (N, 3) float32 points in the odom frame (REP 103)."""

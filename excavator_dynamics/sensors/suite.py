@@ -226,10 +226,13 @@ class SensorSuite:
         pending = self._pending
         while pending and pending[0][0] <= now_ns:
             out.append(pending.popleft()[1])
-        for g in self.groups:
+        best = pending[0][0] if pending else _NEVER
+        for g in self.groups:           # the next release too, in the same loop (_update_next's)
             if g.next_release_ns <= now_ns:
                 self._compute(g, now_ns, _NEVER, out, False)
-        self._update_next()
+            if g.next_release_ns < best:
+                best = g.next_release_ns
+        self.next_release_ns = best
         return out
 
     def flush(self, step: int) -> None:
