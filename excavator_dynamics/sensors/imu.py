@@ -26,6 +26,7 @@ from .noise import TriadBank, TriadErrors
 _OUT_CHUNK = 64         # samples' values allocated at once
 _NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
 _NO_SLOTS = np.zeros(0, dtype=np.int64)
+_IDEAL = np.full(1, -1, dtype=np.int64)     # the kernel's draw count of ideal values (no errors)
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -181,11 +182,14 @@ class ImuArray:
         place = rows.pop()
         out, cdr, offset, samples = place
         bank = self.bank
-        draws, draw = bank.next_draws() if errors else (bank.no_draws, -1)
-        if not imu_measure(ring, period, step, self._p, self._imu, bank.bias, draws, draw, out, cdr, self._slots,
-                           offset, stamp_ns):
-            if errors:
-                bank.unused()
+        used = bank.used if errors else _IDEAL
+        taken = imu_measure(ring, period, step, self._p, self._imu, bank.bias, bank.blocks, used, out, cdr,
+                            self._slots, offset, stamp_ns)
+        if taken == 2:                  # the block's draws all taken: the next block
+            bank.refill()
+            taken = imu_measure(ring, period, step, self._p, self._imu, bank.bias, bank.blocks, used, out, cdr,
+                                self._slots, offset, stamp_ns)
+        if taken:
             rows.append(place)          # unused: the next sample time's
             return None
         samples.stamp_ns = stamp_ns

@@ -32,8 +32,8 @@ def imu_constants(bodies: np.ndarray, r: FloatArray, r_sb: FloatArray, gravity: 
 
 @njit(cache=True)
 def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: FloatArray, bias: FloatArray,
-                draws: FloatArray, row: int, out: FloatArray, cdr: FloatArray, slots: np.ndarray, offset: int,
-                stamp_ns: int) -> bool:
+                draws: FloatArray, used: np.ndarray, out: FloatArray, cdr: FloatArray, slots: np.ndarray,
+                offset: int, stamp_ns: int) -> int:
     """m IMUs' measurements of the recorded physics step ``step`` into ``out`` (2m, 3): rows 0..m-1 the angular
     rates, m..2m-1 the specific forces, each in its sensor frame.
 
@@ -41,25 +41,30 @@ def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: Fl
     row (step // period) % rows); the recursive kinematics are those of the model's bound parameters ``p``
     (:meth:`ExcavatorModel.point_motions`'). ``imu``: the constants (:func:`imu_constants`): IMU j on body
     ``bodies[j]`` at ``r[j]`` from the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega
-    (omega . r) - r |omega|^2 + g (R_WB's last row). With ``row`` >= 0, each row's triad errors (``matrix``,
-    ``consts``: :data:`TURN_ON` ..., ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk biases,
-    advanced in place; ``draws[row]`` (3, 2m, 3): this sample's standard normal draws of the drive, the walk
-    and the white noise, in a block of :meth:`~.noise.TriadBank.next_draws`): y = M x + turn-on + biases +
-    white, clipped to +-range, rounded to the resolution; a row without noise only clipped and rounded. The
-    values also go into their messages' bytes: the float64 buffer ``cdr`` at ``offset``, at ``slots``' first
-    6m (C order of ``out``), the stamp's seconds and nanoseconds at the uint32 slots of its last 2m (m seconds,
-    then m nanoseconds) (an empty ``cdr``: none). False, with nothing measured or advanced, if the row holds
-    another step (not recorded) or q, qd or qdd is not finite (a divergence).
+    (omega . r) - r |omega|^2 + g (R_WB's last row). With ``used[0]`` >= 0, each row's triad errors
+    (``matrix``, ``consts``: :data:`TURN_ON` ..., ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk
+    biases, advanced in place; ``draws[used[0]]`` (3, 2m, 3): this sample's standard normal draws of the
+    drive, the walk and the white noise, the next row of a :class:`~.noise.TriadBank`'s block, ``used[0]``
+    counted on): y = M x + turn-on + biases + white, clipped to +-range, rounded to the resolution; a row
+    without noise only clipped and rounded; ``used[0]`` < 0: the ideal values. The values also go into their
+    messages' bytes: the float64 buffer ``cdr`` at ``offset``, at ``slots``' first 6m (C order of ``out``),
+    the stamp's seconds and nanoseconds at the uint32 slots of its last 2m (m seconds, then m nanoseconds)
+    (an empty ``cdr``: none). Returns 0 when measured; 1, with nothing measured or advanced, if the row holds
+    another step (not recorded) or q, qd or qdd is not finite (a divergence); 2, with nothing done, if the
+    block has no draw left (refill it, call again).
     """
+    k = used[0]
+    if k >= draws.shape[0]:
+        return 2
     width = ring.shape[1]
     n = (width - 13) // 3
     i = (step // period) % ring.shape[0]
     if ring[i, 0] != step:
-        return False
+        return 1
     at = i * width
     q, qd, qdd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,)), window(ring, at + 1 + 2 * n, (n,))
     if not (_finite(q) and _finite(qd) and _finite(qdd)):
-        return False
+        return 1
     m = out.shape[0] // 2
     r, r_sb = window(imu, 0, (m, 3)), window(imu, 3 * m, (m, 3, 3))
     matrix, consts = window(imu, 12 * m, (2 * m, 3, 3)), window(imu, 30 * m, (2 * m, CONST_COLUMNS))
@@ -68,8 +73,9 @@ def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: Fl
     ws = np.empty(workspace_size(n))
     _kinematics_into(q, qd, args[0], args[4], args[5], args[6], ws)
     _ideal_into(ws, qdd, bodies, r, r_sb, imu[51 * m], out)
-    if row >= 0:
-        _errors_into(matrix, consts, bias, draws[row], out)
+    if k >= 0:
+        _errors_into(matrix, consts, bias, draws[k], out)
+        used[0] = k + 1
     if cdr.shape[0]:
         values = out.reshape(-1)
         for k in range(6 * m):
@@ -81,7 +87,7 @@ def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: Fl
             u4[2 * offset + slots[7 * m + j]] = nsec
     keep_alive(ring)
     keep_alive(imu)
-    return True
+    return 0
 
 
 @njit(cache=True)

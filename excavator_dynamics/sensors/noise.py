@@ -188,7 +188,8 @@ class TriadBank:
     call of them all a sample (:func:`excavator_dynamics.sensors.kernel.imu_measure`, the same model as
     :meth:`TriadErrors.apply` of one sample: its draws, its biases; the values equal within the rounding of
     the matrix product): the constants (:attr:`matrix`, :attr:`consts`), the biases (:attr:`bias`, which the
-    kernel advances in place) and the draws (:meth:`next_draws`).
+    kernel advances in place) and the draws (:attr:`blocks`, whose rows the kernel takes in turn, counting
+    them in :attr:`used`; :meth:`refill` when it finds none left).
 
     The bank takes over the triads' generators and biases (use the bank, not the triads, from then on). Its
     draws come in blocks of ``block`` samples per generator (a block of draws is the same numbers as that many
@@ -220,10 +221,10 @@ class TriadBank:
         # the generators, by kind (Gauss-Markov drive, random walk, white noise), each (m,)
         self._rngs = tuple(tuple(getattr(x, name) for x in t) for name in ('_gm_rng', '_rw_rng', '_white_rng'))
         self._noisy = bool(self.noise.any())
-        self._blocks = np.zeros((0, 3, len(t), 3))      # (samples, kind, triad, axis) drawn, not yet used
-        self._used = self._drawn = 0
-        #: (1, 3, m, 3): the draws of a sample without noise
-        self.no_draws = np.zeros((1, 3, len(t), 3))
+        #: (samples, kind, triad, axis): the block of standard normal draws (drive, walk, white noise) of the
+        #: samples to come (zeros without noise); :attr:`used`: its rows taken (what the IMU kernel advances)
+        self.blocks = np.zeros((0, 3, len(t), 3))
+        self.used = np.zeros(1, dtype=np.int64)
         self._block_states: list[list[Any]] = []       # each generator's state when the block was drawn
 
     @property
@@ -234,35 +235,24 @@ class TriadBank:
     def bias_rw(self) -> np.ndarray:
         return self.bias[1]
 
-    def next_draws(self) -> tuple[np.ndarray, int]:
-        """The next sample's standard normal draws (drive, walk, white noise) as (a block (samples, 3, m, 3),
-        the sample's row in it), what the IMU kernels index themselves (zeros without noise)."""
-        if not self._noisy:
-            return self.no_draws, 0
-        used = self._used
-        if used == self._drawn:
-            self._draw()
-            used = 0
-        self._used = used + 1
-        return self._blocks, used
-
-    def unused(self) -> None:
-        """Give the last :meth:`next_draws` back (its sample was not taken: the next sample gets them)."""
-        if self._noisy:
-            self._used -= 1
-
-    def _draw(self) -> None:
+    def refill(self) -> None:
+        """The next block of draws (every row of the last one taken): ``block`` samples' per generator."""
+        if not self._noisy:                 # zeros, drawn once
+            if not len(self.blocks):
+                self.blocks = np.zeros((self.block, 3, len(self.triads), 3))
+            self.used[0] = 0
+            return
         self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
         n = self.block
         draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
-        self._blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
-        self._used, self._drawn = 0, n
+        self.blocks = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
+        self.used[0] = 0
 
     def _generator_states(self) -> list[list[Any]]:
         """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
-        if not len(self._blocks):
+        if not self._block_states:
             return [[g.bit_generator.state for g in kind] for kind in self._rngs]
-        return [[redrawn_state(state, (self._used, 3)) for state in kind] for kind in self._block_states]
+        return [[redrawn_state(state, (int(self.used[0]), 3)) for state in kind] for kind in self._block_states]
 
     def state(self) -> list[dict]:
         """Each triad's :meth:`TriadErrors.state` (JSON-able), in the bank's order."""
@@ -276,5 +266,6 @@ class TriadBank:
                 kind[i].bit_generator.state = s[name]
         self.bias[0] = np.array([s['bias_gm'] for s in states], dtype=float).reshape(-1, 3)
         self.bias[1] = np.array([s['bias_rw'] for s in states], dtype=float).reshape(-1, 3)
-        self._blocks = np.zeros((0, 3, len(self.triads), 3))
-        self._used = self._drawn = 0
+        self.blocks = np.zeros((0, 3, len(self.triads), 3))
+        self.used[0] = 0
+        self._block_states = []

@@ -195,23 +195,6 @@ class SensorSuite:
         return self.transducers.sample(stamp_ns, row[chambers:chambers + 8].reshape(4, 2), float(row[pump]),
                                        row[lengths:lengths + 3].copy())
 
-    def _compute(self, g: _Group, now_ns: int, last_step: int, out: list[Any], pending: bool) -> None:
-        """Group g's sample times released by ``now_ns`` and taken by step ``last_step``, computed from their
-        recorded rows into ``out`` (with their release times, if ``pending``); the schedule on. A row that
-        holds another step or a state not finite gives none (counted)."""
-        ring, period, num, den, latency, take = self.ring, self.period, self._ns_num, self._ns_den, g.latency_ns, g.take
-        step, release = g.next_step, g.next_release_ns
-        while release <= now_ns and step <= last_step:
-            samples = take(release - latency, ring, period, step)
-            if samples is None:
-                self.dropped_count += 1
-            else:
-                self.sample_count += 1
-                out.append((release, samples) if pending else samples)
-            step += g.period
-            release = step * num // den + latency
-        g.next_step, g.next_release_ns = step, release
-
     def _update_next(self) -> None:
         best = self._pending[0][0] if self._pending else _NEVER
         for g in self.groups:           # a loop: a generator's min costs twice as much after a sleep
@@ -219,28 +202,43 @@ class SensorSuite:
                 best = g.next_release_ns
         self.next_release_ns = best
 
-    def release(self, now_ns: int) -> list[Sequence[Any]]:
+    def release(self, now_ns: int, last_step: int = _NEVER, *, timed: bool = False) -> list[Any]:
         """The sample times whose latency has passed at ``now_ns``, each one group's samples (the IMUs': an
-        :class:`~.imu.ImuSamples`), oldest first within a group, computed now from their recorded rows."""
+        :class:`~.imu.ImuSamples`), oldest first within a group, computed now from their recorded rows (a row
+        that holds another step or a state not finite gives none, counted in :attr:`dropped_count`).
+
+        ``last_step`` and ``timed`` are :meth:`flush`'s: only the sample times taken up to that step, each as
+        (its release time ns, its samples), the ones computed ahead left for the caller to keep."""
         out: list[Any] = []
         pending = self._pending
-        while pending and pending[0][0] <= now_ns:
-            out.append(pending.popleft()[1])
+        if not timed:
+            while pending and pending[0][0] <= now_ns:
+                out.append(pending.popleft()[1])
         best = pending[0][0] if pending else _NEVER
-        for g in self.groups:           # the next release too, in the same loop (_update_next's)
-            if g.next_release_ns <= now_ns:
-                self._compute(g, now_ns, _NEVER, out, False)
-            if g.next_release_ns < best:
-                best = g.next_release_ns
+        ring, period, num, den = self.ring, self.period, self._ns_num, self._ns_den
+        for g in self.groups:           # one loop for the schedule and the next release (a call costs µs here)
+            release = g.next_release_ns
+            if release <= now_ns:
+                step, latency, take = g.next_step, g.latency_ns, g.take
+                while release <= now_ns and step <= last_step:
+                    samples = take(release - latency, ring, period, step)
+                    if samples is None:
+                        self.dropped_count += 1
+                    else:
+                        self.sample_count += 1
+                        out.append((release, samples) if timed else samples)
+                    step += g.period
+                    release = step * num // den + latency
+                g.next_step, g.next_release_ns = step, release
+            if release < best:
+                best = release
         self.next_release_ns = best
         return out
 
     def flush(self, step: int) -> None:
         """Compute every sample time recorded up to ``step`` now (they are released at their times)."""
-        pending: list[Any] = list(self._pending)
-        for g in self.groups:
-            self._compute(g, _NEVER, step, pending, True)
-        self._pending = deque(sorted(pending, key=lambda item: item[0]))    # stable: a group's order kept
+        ahead = self.release(_NEVER, step, timed=True)
+        self._pending = deque(sorted([*self._pending, *ahead], key=lambda item: item[0]))    # stable
         self._update_next()
 
     def set_fix_status(self, status: str, step: int) -> None:
