@@ -371,15 +371,21 @@ def test_the_sensor_encoder_gives_rosbags_bytes_of_every_kind_of_sample():
         if imus.messages is not None:        # the bytes the IMUs' compiled call wrote (what the node publishes)
             assert [bytes(v) for v in imus.messages] == [encoder.serialize(s) for s in imus]
         samples = list(imus)                # the samples one by one: the encoder's templates
+        fixes = suite.gnss.sample(stamp, q(t))      # GnssSamples with a fix, a list without
+        for s, (key, data) in zip(fixes, encoder.encode(fixes), strict=True):
+            assert key == s.key and data == encoder.serialize(s), (key, s)
+        if getattr(fixes, 'messages', None) is not None:    # the bytes the receiver wrote (the node publishes)
+            assert [bytes(v) for v in fixes.messages] == [encoder.serialize(s) for s in fixes]
+            n += 1
         if i % 3 == 0:
-            samples += suite.gnss.sample(stamp, q(t))
+            samples += fixes
         samples += transducers.sample(stamp, np.full((4, 2), 1.0e7 + i), 2.0e7, np.array([2.5, 2.1, 1.7]))
         blocks = [samples] if i % 2 else [[s] for s in samples]
         for block in blocks:
             for s, (key, data) in zip(block, encoder.encode(block), strict=True):
                 assert key == s.key and data == encoder.serialize(s), (key, s)
                 n += 1
-    assert n > 900 and all(v is not None for v in encoder._templates.values())
+    assert n > 900 + 20 and all(v is not None for v in encoder._templates.values())
 
 
 def test_a_state_that_is_not_finite_gives_no_samples():

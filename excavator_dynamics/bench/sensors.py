@@ -75,17 +75,21 @@ def _sensor_batches(node: Any, seconds: float) -> dict[str, float]:
     sensors on, by the batch's place in their schedule (:func:`_busy_classes`): the sensors' cost is what the
     batches that sample or release cost beyond those that do neither. Both kinds interleave at the
     publication rate, so the machine's drift, which swamps the switched measure's quartiles, cancels; what
-    the sensors' code does to the clean batches after it (their caches) is not in it, nor other threads."""
+    the sensors' code does to the clean batches after it (their caches) is not in it, nor other threads. The
+    batches that also send ``~/terrain`` (once a ``terrain_period_s``, always in the same place of the
+    schedule, one that records the GNSS's state) are left out: their cloud is not the sensors'."""
     core, suite = node.core, node.sensors
     cycle, busy = _busy_classes(suite, core.steps_per_publish, core.time_ns(1))
     timed_batches: list[tuple[int, int]] = []
     batch = core._batch
+    terrain = core.terrain_steps
 
     def timed(k: int) -> bool:
         start = core.total_steps
         t0 = time.thread_time_ns()
         ok = batch(k)
-        timed_batches.append((start % cycle, time.thread_time_ns() - t0))
+        if not terrain or (start + k) // terrain == start // terrain:     # not a batch that sends ~/terrain
+            timed_batches.append((start % cycle, time.thread_time_ns() - t0))
         return bool(ok)
     with node._lock:
         core._batch = timed

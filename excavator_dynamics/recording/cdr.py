@@ -345,6 +345,8 @@ _SENSOR_KINDS: dict[str, tuple[Callable[[Any], tuple], Callable[[Any], list[floa
                        lambda s: [float(s.pressure_pa)]),
 }
 _VARIANT = {kind: f for kind, (f, _) in _SENSOR_KINDS.items()}
+#: the sample times that write their own messages' bytes once taught (SensorEncoder._teach)
+_SAMPLE_TIMES = ('ImuSamples', 'GnssSamples')
 _PIECES = {kind: f for kind, (_, f) in _SENSOR_KINDS.items()}
 
 
@@ -411,7 +413,8 @@ class SensorEncoder:
         self.ts = ts
         self._templates: dict[tuple, _SensorTemplate | None] = {}
         self._blocks: dict[tuple, _SensorBlock] = {}
-        self._taught: weakref.WeakSet[Any] = weakref.WeakSet()      # the ImuArrays told their messages
+        #: the sources told their messages' layout (IMU arrays, GNSS receivers), with the fix statuses told
+        self._taught: weakref.WeakKeyDictionary[Any, set[str | None]] = weakref.WeakKeyDictionary()
 
     def serialize(self, sample: Any) -> bytes:
         """rosbags' serialization of the sample's message (the slow path, and the reference)."""
@@ -469,30 +472,39 @@ class SensorEncoder:
         return block
 
     def _teach(self, samples: Any) -> None:
-        """Tell an IMU array where its sample times go in its messages' bytes (``ImuArray.write_messages``),
-        once: its frames and variances stay put. Not if a message is one rosbags must serialize."""
-        array = samples.array
-        self._taught.add(array)
+        """Tell the source of a sample time (an IMU array, a GNSS receiver with a fix) where its sample times
+        go in their messages' bytes (its ``write_messages``), once: their frames, variances and status stay
+        put (a GNSS receiver: once per fix status). Not if a message is one rosbags must serialize."""
+        from excavator_dynamics.sensors.messages import MessageLayout
+        kind = type(samples).__name__
+        source = samples.array if kind == 'ImuSamples' else samples.receiver
+        taught = self._taught.setdefault(source, set())
+        status = getattr(samples, 'status', None)
+        if status in taught:
+            return
+        taught.add(status)
         listed = list(samples)
         variants = tuple(map(_sensor_variant, listed))
         block = self._blocks.get(variants) or self._block(variants, listed)
-        m = len(listed)
-        if len(block.fast) != m:
+        k = len(listed)
+        if len(block.fast) != k:
             return
-        from excavator_dynamics.sensors.imu import ImuMessages
-        dst = block.f8_dst.reshape(m, 2, 3)     # per sample: angular velocity, linear acceleration
-        array.write_messages(ImuMessages(bytes(block.buf), np.ascontiguousarray(dst.transpose(1, 0, 2)).reshape(-1),
-                                         np.array(block.stamp_dst, dtype=np.int64).T.copy(),
-                                         block.spans))  # type: ignore[arg-type]  # all fast
+        stamps = np.array(block.stamp_dst, dtype=np.int64).T.copy()
+        if kind == 'ImuSamples':            # the numbers in the C order of the (2m, 3) values
+            dst = block.f8_dst.reshape(k, 2, 3)     # per sample: angular velocity, linear acceleration
+            source.write_messages(MessageLayout(bytes(block.buf), np.ascontiguousarray(dst.transpose(1, 0, 2))
+                                                .reshape(-1), stamps, block.spans))  # type: ignore[arg-type]
+        else:                               # the numbers in their pieces' order
+            source.write_messages(status, MessageLayout(bytes(block.buf), block.f8_dst.copy(), stamps,
+                                                        block.spans))  # type: ignore[arg-type]  # all fast
 
     def encode(self, samples: Sequence[Any]) -> list[tuple[str, bytes]]:
-        """``[(topic key, CDR bytes)]`` of samples released together, in their order. An IMU array's
-        :class:`~excavator_dynamics.sensors.imu.ImuSamples` of one sample time teaches the array their layout
-        (``_teach``), once: its later sample times write their own bytes (``ImuSamples.messages``, what the
-        node publishes)."""
-        if type(samples).__name__ == 'ImuSamples':
-            if samples.array not in self._taught:
-                self._teach(samples)
+        """``[(topic key, CDR bytes)]`` of samples released together, in their order. A sample time of an IMU
+        array (:class:`~excavator_dynamics.sensors.imu.ImuSamples`) or of a GNSS receiver with a fix
+        (:class:`~excavator_dynamics.sensors.gnss.GnssSamples`) teaches its source their layout (``_teach``),
+        once: its later sample times write their own bytes (``messages``, what the node publishes)."""
+        if type(samples).__name__ in _SAMPLE_TIMES:
+            self._teach(samples)
             samples = list(samples)
         if not samples:
             return []

@@ -168,15 +168,15 @@ class StatePublication:
 
     def sensors(self, released: list, sent: Callable[[str, bytes], None] | None = None) -> None:
         """Publish sensor sample times released together (:meth:`SensorSuite.release`: each one group's
-        samples) as their CDR bytes: an IMU array's as its compiled call wrote them (``ImuSamples.messages``),
-        the others patched into templates of rosbags' serialization
+        samples) as their CDR bytes: those an IMU array or a GNSS receiver wrote as it measured (their
+        ``messages``), the others patched into templates of rosbags' serialization
         (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the messages msg_conversions.sensors builds),
         no message object; ``sent(topic key, CDR bytes)`` right after each publish (a recorder keeps these
         bytes: no second serialization)."""
         raw, encode = self._sensor_raw, self.sensor_encoder.encode
         for samples in released:
             views = getattr(samples, 'messages', None)
-            pairs = encode(samples) if views is None else zip(samples.array.keys, map(bytes, views))
+            pairs = encode(samples) if views is None else zip(samples.keys, map(bytes, views))
             if sent is None:
                 for key, data in pairs:
                     raw[key](data)

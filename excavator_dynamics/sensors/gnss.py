@@ -10,13 +10,15 @@ platform frame; with noise it comes from the noisy antenna positions, so the two
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 
 from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import GnssConfig
 from .kernel import antenna_enu
+from .messages import MessageLayout, message_chunk
 from .noise import NormalDraws
 
 #: sensor_msgs/NavSatStatus values, by fix status (fix and float are both carrier-phase: GBAS; none: no fix)
@@ -56,6 +58,47 @@ def enu_to_geodetic(latitude_deg: float, longitude_deg: float, altitude_m: float
         f'+lon_0={longitude_deg!r} +h_0={altitude_m!r} +step +inv +proj=cart +ellps=WGS84')
 
 
+class GnssSamples(Sequence[Any]):
+    """One sample time of a :class:`GnssReceiver` with a fix (fix or float): both antennas' :class:`FixSample`
+    and the :class:`HeadingSample`, made when read from ``numbers`` (each antenna's latitude, longitude and
+    height, then the heading's sin and cos of half the yaw: their messages' order); once the receiver knows
+    the messages of the fix status (:meth:`GnssReceiver.write_messages`), ``messages``: their bytes (CDR) on
+    the topics of ``keys``, as memoryviews (else None), what the node's publication sends."""
+
+    __slots__ = ('keys', 'messages', 'numbers', 'receiver', 'stamp_ns', 'status', 'yaw_rad')
+
+    def __init__(self, receiver: GnssReceiver, stamp_ns: int, status: str, numbers: list[float], yaw_rad: float,
+                 messages: tuple[memoryview, ...] | None = None) -> None:
+        self.receiver, self.keys, self.stamp_ns, self.status = receiver, receiver.sample_keys, stamp_ns, status
+        self.numbers, self.yaw_rad, self.messages = numbers, yaw_rad, messages
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    @overload
+    def __getitem__(self, i: int) -> Any: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[Any]: ...
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        r, k = self.receiver, len(self)
+        if not -k <= i < k:
+            raise IndexError(f'GnssSamples: index {i} out of range for {k} samples')
+        i %= k
+        if i == k - 1:
+            h = r.config.sigma_m[self.status][0]
+            return HeadingSample('gnss_heading', self.stamp_ns, r.frames[0], self.yaw_rad,
+                                 2.0 * h * h / r.baseline_m ** 2)
+        lat, lon, alt = self.numbers[3 * i:3 * i + 3]
+        return FixSample(r.keys[i], self.stamp_ns, r.frames[i], STATUS_CODE[self.status], lat, lon, alt,
+                         r.variance[self.status])
+
+    def __repr__(self) -> str:
+        return f'GnssSamples({list(self)!r})'
+
+
 class GnssReceiver:
     """The dual-antenna receiver of a :class:`GnssConfig` on the model's platform."""
 
@@ -64,6 +107,7 @@ class GnssReceiver:
         self._to_geodetic = enu_to_geodetic(config.latitude_deg, config.longitude_deg, config.altitude_m).transform
         self.points = np.array([R_REP_PAPER.T @ xyz for _, xyz in config.antennas])   # platform body frame
         self.keys = tuple(f'gnss_{name}' for name, _ in config.antennas)
+        self.sample_keys = (*self.keys, 'gnss_heading')        # a sample time's with a fix
         self.frames = tuple(f'gnss_{name}' for name, _ in config.antennas)
         yaw = math.radians(config.odom_yaw_deg)
         c, s = math.cos(yaw), math.sin(yaw)
@@ -78,9 +122,19 @@ class GnssReceiver:
         self._enu = np.empty((len(self.points), 3))
         self.fix_status = fix_status
         #: the fixes' ENU variance diagonal by fix status (read-only: every fix of a status shares it)
-        self._variance = {status: np.array([h, h, v]) ** 2 for status, (h, v) in config.sigma_m.items()}
-        for variance in self._variance.values():
+        self.variance = {status: np.array([h, h, v]) ** 2 for status, (h, v) in config.sigma_m.items()}
+        for variance in self.variance.values():
             variance.setflags(write=False)
+        #: by fix status, where its sample times go in their messages' bytes (:meth:`write_messages`), and
+        #: the places of the next ones
+        self._layouts: dict[str, MessageLayout] = {}
+        self._rows: dict[str, list[tuple[np.ndarray, int, tuple[memoryview, ...]]]] = {}
+
+    def write_messages(self, status: str, layout: MessageLayout) -> None:
+        """From now on, write each sample time of fix status ``status`` (fix or float) into a copy of the
+        layout's template as well (:attr:`GnssSamples.messages`; the slots of :attr:`GnssSamples.numbers`)."""
+        self._layouts[status] = layout
+        self._rows[status] = []
 
     def set_fix_status(self, status: str) -> None:
         if status not in STATUS_CODE:
@@ -106,13 +160,14 @@ class GnssReceiver:
         (:func:`.kernel.antenna_enu`); None if the state is not finite. The receiver's own array: read it at once."""
         return self._enu_at(self._given_state(q, qd), 1, 0)
 
-    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray | None = None) -> list | None:
+    def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray | None = None) -> Sequence[Any] | None:
         """The fixes of both antennas and the heading at the given state (:meth:`take`)."""
         return self.take(stamp_ns, self._given_state(q, qd), 1, 0)
 
-    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> list | None:
-        """The fixes of both antennas and the heading at the recorded physics step ``step`` (None, with no draw
-        taken, if the row holds another step or its state is not finite)."""
+    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> Sequence[Any] | None:
+        """The fixes of both antennas and the heading (:class:`GnssSamples`; without a fix, a list of the
+        fixes alone) at the recorded physics step ``step`` (None, with no draw taken, if the row holds another
+        step or its state is not finite)."""
         enu = self._enu_at(ring, period, step)
         if enu is None:
             return None
@@ -125,17 +180,27 @@ class GnssReceiver:
         h, v = d.sigma_m[status]
         # in floats: each numpy call costs tens of µs after the physics thread's sleep (docs/performance.md)
         draws = self._draws.next() if d.noise else [0.0] * 6
-        to_geodetic, variance, code = self._to_geodetic, self._variance[status], STATUS_CODE[status]
-        measured = [(e + draws[3 * i] * h, n + draws[3 * i + 1] * h, u + draws[3 * i + 2] * v)
-                    for i, (e, n, u) in enumerate(enu.tolist())]
-        out: list = []
-        for k, f, (e, n, u) in zip(self.keys, self.frames, measured, strict=True):
-            lon, lat, alt = to_geodetic(e, n, u)        # scalars: a third of the cost of one call on arrays
-            out.append(FixSample(k, stamp_ns, f, code, lat, lon, alt, variance))
-        yaw = math.atan2(measured[1][1] - measured[0][1], measured[1][0] - measured[0][0]) - self.baseline_yaw
+        to_geodetic = self._to_geodetic
+        (e1, n1, u1), (e2, n2, u2) = enu.tolist()
+        e1, n1, u1 = e1 + draws[0] * h, n1 + draws[1] * h, u1 + draws[2] * v
+        e2, n2, u2 = e2 + draws[3] * h, n2 + draws[4] * h, u2 + draws[5] * v
+        lon1, lat1, alt1 = to_geodetic(e1, n1, u1)      # scalars: a third of the cost of one call on arrays
+        lon2, lat2, alt2 = to_geodetic(e2, n2, u2)
+        yaw = math.atan2(n2 - n1, e2 - e1) - self.baseline_yaw
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
-        out.append(HeadingSample('gnss_heading', stamp_ns, self.frames[0], yaw, 2.0 * h * h / self.baseline_m ** 2))
-        return out
+        numbers = [lat1, lon1, alt1, lat2, lon2, alt2, math.sin(0.5 * yaw), math.cos(0.5 * yaw)]
+        samples = GnssSamples(self, stamp_ns, status, numbers, yaw)
+        layout = self._layouts.get(status)
+        if layout is not None:
+            rows = self._rows[status]
+            if not rows:
+                rows = self._rows[status] = message_chunk(layout)
+            f8, offset, samples.messages = rows.pop()
+            f8[offset + layout.f8_dst] = numbers
+            u4 = f8.view('<u4')
+            u4[2 * offset + layout.stamp_dst[0]] = stamp_ns // 1_000_000_000
+            u4[2 * offset + layout.stamp_dst[1]] = stamp_ns % 1_000_000_000
+        return samples
 
     def state(self) -> dict:
         return {'rng': self._draws.state(), 'fix_status': self.fix_status}

@@ -21,9 +21,9 @@ import numpy as np
 from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import ImuConfig, ImuMount
 from .kernel import imu_constants, imu_measure
+from .messages import CHUNK, MessageLayout, message_chunk
 from .noise import TriadBank, TriadErrors
 
-_OUT_CHUNK = 64         # samples' values allocated at once
 _NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
 _NO_SLOTS = np.zeros(0, dtype=np.int64)
 _IDEAL = np.full(1, -1, dtype=np.int64)     # the kernel's draw count of ideal values (no errors)
@@ -50,31 +50,21 @@ class ImuSample(NamedTuple):
     accel_variance: float
 
 
-class ImuMessages(NamedTuple):
-    """Where an :class:`ImuArray`'s sample time goes in its m messages' bytes, laid out in one buffer (what
-    an encoder learned of them: :class:`~excavator_dynamics.recording.cdr.SensorEncoder`)."""
-
-    template: bytes             # the m messages, each at its span; a length that is a multiple of 8
-    f8_dst: np.ndarray          # (6m,) the float64 slots of the values (2m, 3), in C order
-    stamp_dst: np.ndarray       # (2, m) the uint32 slots of each message's stamp: seconds, nanoseconds
-    spans: tuple[tuple[int, int], ...]      # each message's bytes (start, end) in the buffer
-
-
 class ImuSamples(Sequence[ImuSample]):
     """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
     (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
     wrote; of an array that knows its messages (:meth:`ImuArray.write_messages`), ``messages``: each IMU's
-    message bytes (CDR), which that call wrote too, as memoryviews (else None). The node's publication sends
-    those, without making the m samples."""
+    message bytes (CDR) on the topic of ``keys``, which that call wrote too, as memoryviews (else None). The
+    node's publication sends those, without making the m samples."""
 
-    __slots__ = ('array', 'messages', 'stamp_ns', 'values')
+    __slots__ = ('array', 'keys', 'messages', 'stamp_ns', 'values')
 
     def __init__(self, array: ImuArray, stamp_ns: int, values: np.ndarray,
                  messages: tuple[memoryview, ...] | None = None) -> None:
-        self.array, self.stamp_ns, self.values, self.messages = array, stamp_ns, values, messages
+        self.array, self.keys, self.stamp_ns, self.values, self.messages = array, array.keys, stamp_ns, values, messages
 
     def __len__(self) -> int:
-        return len(self.array.keys)
+        return len(self.keys)
 
     @overload
     def __getitem__(self, i: int) -> ImuSample: ...
@@ -128,15 +118,16 @@ class ImuArray:
                                   self.bank.matrix, self.bank.consts)
         self._p = model.bound_parameters       # its kinematics (no payload changes them)
         self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
-        self._messages: ImuMessages | None = None
+        self._messages: MessageLayout | None = None
         self._slots = _NO_SLOTS     # the messages' slots of the values, then of the stamps (none without)
         #: the next sample times' places, popped from the end: (values (2m, 3), the messages' float64 buffer,
         #: its offset, the sample time that reads them)
         self._rows: list[tuple[np.ndarray, np.ndarray, int, ImuSamples]] = []
 
-    def write_messages(self, messages: ImuMessages | None) -> None:
+    def write_messages(self, messages: MessageLayout | None) -> None:
         """From now on, write each sample time (:meth:`take`) into a copy of ``messages``' template as well, in
-        the same compiled call (:attr:`ImuSamples.messages`); None: no more."""
+        the same compiled call (:attr:`ImuSamples.messages`; the numbers' slots in the C order of the (2m, 3)
+        values); None: no more."""
         self._messages = messages
         self._slots = (_NO_SLOTS if messages is None else
                        np.concatenate([messages.f8_dst, np.ravel(messages.stamp_dst)]).astype(np.int64))
@@ -147,18 +138,13 @@ class ImuArray:
         allocated at once and never reused (so a sample's values and bytes stay its own), each with the
         :class:`ImuSamples` that reads them: a list's pop where a np.empty costs 15 µs after the physics
         thread's sleep (docs/performance.md)."""
-        values = np.empty((_OUT_CHUNK, 2 * len(self.mounts), 3))
+        values = np.empty((CHUNK, 2 * len(self.mounts), 3))
         msg = self._messages
         if msg is None:
-            rows = [(v, _NO_BYTES, 0, ImuSamples(self, 0, v)) for v in values]
+            rows = [(v, _NO_BYTES, 0, ImuSamples(self, 0, v)) for v in values[::-1]]
         else:
-            n = len(msg.template)
-            buf = bytearray(msg.template * _OUT_CHUNK)
-            f8, view = np.frombuffer(buf, dtype='<f8'), memoryview(buf)
-            rows = [(values[i], f8, i * n // 8,
-                     ImuSamples(self, 0, values[i], tuple(view[i * n + a:i * n + b] for a, b in msg.spans)))
-                    for i in range(_OUT_CHUNK)]
-        rows.reverse()
+            rows = [(v, f8, offset, ImuSamples(self, 0, v, views))
+                    for v, (f8, offset, views) in zip(values[::-1], message_chunk(msg), strict=True)]
         return rows
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -97,13 +97,14 @@ def run_job(name: str) -> float:
             from ..conventions import record_width
             from ..dynamics import bound
             from ..sensors import parse_sensors
-            from ..sensors.imu import ImuArray, ImuMessages
+            from ..sensors.imu import ImuArray
             from ..sensors.kernel import antenna_enu
+            from ..sensors.messages import MessageLayout
             imus = ImuArray(parse_sensors({}, model=model).imu, model, np.random.SeedSequence(0))
             imus.sample(0, q, qd, qd)
             m = len(imus.mounts)          # writing into its messages' bytes (CDR)
-            imus.write_messages(ImuMessages(bytes(48 * m), np.arange(6 * m), np.arange(6 * m, 8 * m).reshape(2, m),
-                                            tuple((0, 8) for _ in range(m))))
+            imus.write_messages(MessageLayout(bytes(48 * m), np.arange(6 * m), np.arange(6 * m, 8 * m).reshape(2, m),
+                                              tuple((0, 8) for _ in range(m))))
             imus.sample(0, q, qd, qd)
             ring = np.zeros((1, record_width(q.shape[0])))
             bound.record_state(model.bound_parameters, q, qd, np.zeros(4), np.zeros(3), ring, 1, 0)
