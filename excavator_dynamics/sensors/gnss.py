@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, NamedTuple, overload
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import GnssConfig
 from .kernel import antenna_enu
-from .messages import MessageLayout, message_chunk
+from .messages import MessageLayout, SampleTime, message_chunk
 from .noise import NormalDraws
 
 #: sensor_msgs/NavSatStatus values, by fix status (fix and float are both carrier-phase: GBAS; none: no fix)
@@ -58,45 +58,29 @@ def enu_to_geodetic(latitude_deg: float, longitude_deg: float, altitude_m: float
         f'+lon_0={longitude_deg!r} +h_0={altitude_m!r} +step +inv +proj=cart +ellps=WGS84')
 
 
-class GnssSamples(Sequence[Any]):
+class GnssSamples(SampleTime):
     """One sample time of a :class:`GnssReceiver` with a fix (fix or float): both antennas' :class:`FixSample`
     and the :class:`HeadingSample`, made when read from ``numbers`` (each antenna's latitude, longitude and
     height, then the heading's sin and cos of half the yaw: their messages' order); once the receiver knows
-    the messages of the fix status (:meth:`GnssReceiver.write_messages`), ``messages``: their bytes (CDR) on
-    the topics of ``keys``, as memoryviews (else None), what the node's publication sends."""
+    the messages of the fix status (:meth:`GnssReceiver.write_messages`), ``messages``: their bytes (a
+    :class:`~.messages.SampleTime`)."""
 
-    __slots__ = ('keys', 'messages', 'numbers', 'receiver', 'stamp_ns', 'status', 'yaw_rad')
+    __slots__ = ('numbers', 'receiver', 'status', 'yaw_rad')
 
     def __init__(self, receiver: GnssReceiver, stamp_ns: int, status: str, numbers: list[float], yaw_rad: float,
                  messages: tuple[memoryview, ...] | None = None) -> None:
-        self.receiver, self.keys, self.stamp_ns, self.status = receiver, receiver.sample_keys, stamp_ns, status
-        self.numbers, self.yaw_rad, self.messages = numbers, yaw_rad, messages
+        super().__init__(receiver.sample_keys, stamp_ns, messages)
+        self.receiver, self.status, self.numbers, self.yaw_rad = receiver, status, numbers, yaw_rad
 
-    def __len__(self) -> int:
-        return len(self.keys)
-
-    @overload
-    def __getitem__(self, i: int) -> Any: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[Any]: ...
-
-    def __getitem__(self, i: int | slice) -> Any:
-        if isinstance(i, slice):
-            return [self[j] for j in range(*i.indices(len(self)))]
-        r, k = self.receiver, len(self)
-        if not -k <= i < k:
-            raise IndexError(f'GnssSamples: index {i} out of range for {k} samples')
-        i %= k
-        if i == k - 1:
+    def _sample(self, i: int) -> Any:
+        r = self.receiver
+        if i == len(self.keys) - 1:
             h = r.config.sigma_m[self.status][0]
             return HeadingSample('gnss_heading', self.stamp_ns, r.frames[0], self.yaw_rad,
                                  2.0 * h * h / r.baseline_m ** 2)
         lat, lon, alt = self.numbers[3 * i:3 * i + 3]
         return FixSample(r.keys[i], self.stamp_ns, r.frames[i], STATUS_CODE[self.status], lat, lon, alt,
                          r.variance[self.status])
-
-    def __repr__(self) -> str:
-        return f'GnssSamples({list(self)!r})'
 
 
 class GnssReceiver:

@@ -13,15 +13,14 @@ frame <- S is ``R_BS = R_REP_PAPER^T R(rpy)``. What an ideal IMU measures, in S:
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple, overload
+from typing import NamedTuple
 
 import numpy as np
 
 from ..conventions import R_REP_PAPER, record_offsets, record_width
 from .config import ImuConfig, ImuMount
 from .kernel import imu_constants, imu_measure
-from .messages import CHUNK, MessageLayout, message_chunk
+from .messages import CHUNK, MessageLayout, SampleTime, message_chunk
 from .noise import TriadBank, TriadErrors
 
 _NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
@@ -50,39 +49,23 @@ class ImuSample(NamedTuple):
     accel_variance: float
 
 
-class ImuSamples(Sequence[ImuSample]):
+class ImuSamples(SampleTime):
     """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
     (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
     wrote; of an array that knows its messages (:meth:`ImuArray.write_messages`), ``messages``: each IMU's
-    message bytes (CDR) on the topic of ``keys``, which that call wrote too, as memoryviews (else None). The
-    node's publication sends those, without making the m samples."""
+    message bytes, which that call wrote too (a :class:`~.messages.SampleTime`)."""
 
-    __slots__ = ('array', 'keys', 'messages', 'stamp_ns', 'values')
+    __slots__ = ('array', 'values')
 
     def __init__(self, array: ImuArray, stamp_ns: int, values: np.ndarray,
                  messages: tuple[memoryview, ...] | None = None) -> None:
-        self.array, self.keys, self.stamp_ns, self.values, self.messages = array, array.keys, stamp_ns, values, messages
+        super().__init__(array.keys, stamp_ns, messages)
+        self.array, self.values = array, values
 
-    def __len__(self) -> int:
-        return len(self.keys)
-
-    @overload
-    def __getitem__(self, i: int) -> ImuSample: ...
-    @overload
-    def __getitem__(self, i: slice) -> list[ImuSample]: ...
-
-    def __getitem__(self, i: int | slice) -> ImuSample | list[ImuSample]:
-        if isinstance(i, slice):
-            return [self[j] for j in range(*i.indices(len(self)))]
-        a, m = self.array, len(self)
-        if not -m <= i < m:
-            raise IndexError(f'ImuSamples: index {i} out of range for {m} IMUs')
-        i %= m
+    def _sample(self, i: int) -> ImuSample:
+        a, m = self.array, len(self.keys)
         return ImuSample(a.keys[i], self.stamp_ns, a.frames[i], self.values[i], self.values[m + i], a.gyro_variance,
                          a.accel_variance)
-
-    def __repr__(self) -> str:
-        return f'ImuSamples({list(self)!r})'
 
 
 class ImuArray:

@@ -5,7 +5,8 @@ an encoder learned of rosbags' serialization (:class:`~excavator_dynamics.record
 which checks it); no ROS import."""
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 
@@ -33,3 +34,37 @@ def message_chunk(layout: MessageLayout) -> list[tuple[np.ndarray, int, tuple[me
     rows = [(f8, i * n // 8, tuple(view[i * n + a:i * n + b] for a, b in layout.spans)) for i in range(CHUNK)]
     rows.reverse()
     return rows
+
+
+class SampleTime(Sequence[Any]):
+    """One sample time of a source (an IMU array, a GNSS receiver): its samples, one a topic of ``keys``,
+    made when read (:meth:`_sample`); once the source knows their layout, ``messages``: their bytes (CDR),
+    which it wrote as it measured, as memoryviews (else None), what the node's publication sends."""
+
+    __slots__ = ('keys', 'messages', 'stamp_ns')
+
+    def __init__(self, keys: tuple[str, ...], stamp_ns: int, messages: tuple[memoryview, ...] | None) -> None:
+        self.keys, self.stamp_ns, self.messages = keys, stamp_ns, messages
+
+    def _sample(self, i: int) -> Any:
+        """The sample of topic ``keys[i]`` (0 <= i < len)."""
+        raise NotImplementedError
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    @overload
+    def __getitem__(self, i: int) -> Any: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[Any]: ...
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        k = len(self.keys)
+        if not -k <= i < k:
+            raise IndexError(f'{type(self).__name__}: index {i} out of range for {k} samples')
+        return self._sample(i % k)
+
+    def __repr__(self) -> str:
+        return f'{type(self).__name__}({list(self)!r})'
