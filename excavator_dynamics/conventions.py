@@ -5,6 +5,7 @@ The paper's frames and the REP 103 frames the ROS side uses are related by :data
 """
 from __future__ import annotations
 
+from fractions import Fraction
 from typing import Any, NamedTuple, TypeAlias
 
 import numpy as np
@@ -87,3 +88,23 @@ def record_offsets(n: int) -> tuple[int, int, int, int, int, int]:
     multiple of the record's period, into row (step // period) % rows (``Simulator.step``'s ``ring``); the
     circuit's numbers are zeros without one."""
     return 1, 1 + n, 1 + 2 * n, 1 + 3 * n, 9 + 3 * n, 10 + 3 * n
+
+
+def write_record(row: np.ndarray, step: int, inputs: SensorInputs) -> None:
+    """Write a given state into a row of the sensors' record as physics step ``step`` (:func:`record_offsets`;
+    the circuit's numbers only where given)."""
+    n = len(inputs.q)
+    at_q, at_qd, at_qdd, chambers, pump, lengths = record_offsets(n)
+    row[0] = step
+    row[at_q:at_q + n], row[at_qd:at_qd + n], row[at_qdd:at_qdd + n] = inputs.q, inputs.qd, inputs.qdd
+    if inputs.chamber_pressures_pa is not None:
+        row[chambers:chambers + 8] = np.ravel(inputs.chamber_pressures_pa)
+    row[pump] = inputs.pump_pressure_pa
+    if inputs.cylinder_lengths_m is not None:
+        row[lengths:lengths + 3] = inputs.cylinder_lengths_m
+
+
+def physics_clock(rate_hz: float) -> Fraction:
+    """A physics rate as the node's clock keeps it: a fraction of denominator <= 1000, whose steps' stamps are
+    whole nanoseconds (the node, its sensors, a replay of its recording)."""
+    return Fraction(float(rate_hz)).limit_denominator(1000)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -100,9 +99,8 @@ class SensorReplay:
     def __init__(self, run: Mapping[str, Any], model: Any, *, initial_step: int, hydraulic: bool, batch: int,
                  events: Sequence[Mapping[str, Any]] = (), where: str = 'recording') -> None:
         from excavator_dynamics.sensors import SensorSuite, parse_sensors
-        rate = Fraction(float(run['rate_hz'])).limit_denominator(1000)     # as the node's clock
         config = parse_sensors(run['sensors'], where=f'{where}: sensors', model=model)
-        self.suite = SensorSuite(config, model, physics_rate_hz=float(rate), hydraulic=hydraulic)
+        self.suite = SensorSuite(config, model, physics_rate_hz=float(run['rate_hz']), hydraulic=hydraulic)
         self.suite.set_state(run['initial_sensor_state'])
         self.start = int(run.get('initial_sensor_step', initial_step))
         self.offset = self.start - int(initial_step)        # the sensors count across resets

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import threading
 import traceback
-from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -38,7 +37,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import SetBool, Trigger
 
-from excavator_dynamics.conventions import R_REP_PAPER
+from excavator_dynamics.conventions import R_REP_PAPER, physics_clock
 from excavator_dynamics.recording import topics as tp
 from excavator_dynamics.recording.hooks import RecorderHooks
 from excavator_dynamics.ros import parameters as prm
@@ -99,7 +98,7 @@ class ExcavatorSimNode(Node):
             from excavator_dynamics.dynamics.model import load_model
             self.model = load_model(p['model_file'] or None, machine=None if p['model_file'] else p['machine'],
                                     foundation=p['foundation'], soil_foundation=p['soil_foundation'])
-            self._rate = Fraction(p['physics_rate_hz']).limit_denominator(1000)
+            self._rate = physics_clock(p['physics_rate_hz'])
             self._soil = _make_soil(self.model, p['soil_resistance'], p['soil_file'])
             initial_q_rad = [float(v) for v in p['initial_joint_positions']]
             reason = prm.pose_refusal(initial_q_rad, self.model.joint_limits_rad, tuple(self.model.joint_names))

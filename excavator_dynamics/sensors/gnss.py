@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER, record_offsets, record_width
+from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
 from .config import GnssConfig
 from .kernel import antenna_enu
 from .messages import MessageLayout, SampleTime, message_chunk
@@ -127,12 +127,9 @@ class GnssReceiver:
 
     def _given_state(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
         """A record (step 0, period 1) of the given state (qd only checked: zeros if None)."""
-        n = self.model.dof
-        at_q, at_qd = record_offsets(n)[:2]
-        rec = self._given
-        rec[0, at_q:at_q + n] = q
-        rec[0, at_qd:at_qd + n] = 0.0 if qd is None else qd
-        return rec
+        rest = np.zeros(self.model.dof)
+        write_record(self._given[0], 0, SensorInputs(q, rest if qd is None else qd, rest))
+        return self._given
 
     def _enu_at(self, ring: np.ndarray, period: int, step: int) -> np.ndarray | None:
         if not antenna_enu(ring, period, step, self._p, self.points, self.enu_from_paper, self._enu):

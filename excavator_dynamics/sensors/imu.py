@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER, record_offsets, record_width
+from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
 from .config import ImuConfig, ImuMount
 from .kernel import imu_constants, imu_measure
 from .messages import CHUNK, MessageLayout, SampleTime, message_chunk
@@ -166,11 +166,8 @@ class ImuArray:
 
     def _given_state(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """A record (step 0, period 1) of the given state."""
-        n = self.model.dof
-        at_q, at_qd, at_qdd = record_offsets(n)[:3]
-        rec = self._given
-        rec[0, at_q:at_q + n], rec[0, at_qd:at_qd + n], rec[0, at_qdd:at_qdd + n] = q, qd, qdd
-        return rec
+        write_record(self._given[0], 0, SensorInputs(q, qd, qdd))
+        return self._given
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""

@@ -56,12 +56,9 @@ def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: Fl
     k = used[0]
     if k >= draws.shape[0]:
         return 2
-    width = ring.shape[1]
-    n = (width - 13) // 3
-    i = (step // period) % ring.shape[0]
-    if ring[i, 0] != step:
+    n, at = _row_at(ring, period, step)
+    if at < 0:
         return 1
-    at = i * width
     q, qd, qdd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,)), window(ring, at + 1 + 2 * n, (n,))
     if not (_finite(q) and _finite(qd) and _finite(qdd)):
         return 1
@@ -97,12 +94,9 @@ def antenna_enu(ring: FloatArray, period: int, step: int, p: FloatArray, points:
     ``step`` (:func:`imu_measure`'s record): ``points`` (a, 3) in the platform's frame, placed by its pose from
     the recursive kinematics of ``p`` (O1 and R_W1, as :meth:`ExcavatorModel.body_poses`), turned by
     ``enu_from_paper``. False if the row holds another step or q or qd is not finite."""
-    width = ring.shape[1]
-    n = (width - 13) // 3
-    i = (step // period) % ring.shape[0]
-    if ring[i, 0] != step:
+    n, at = _row_at(ring, period, step)
+    if at < 0:
         return False
-    at = i * width
     q, qd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,))
     if not (_finite(q) and _finite(qd)):
         return False
@@ -120,6 +114,15 @@ def antenna_enu(ring: FloatArray, period: int, step: int, p: FloatArray, points:
             out[j, i] = e[i, 0] * world[0] + e[i, 1] * world[1] + e[i, 2] * world[2]
     keep_alive(ring)
     return True
+
+
+@njit(cache=True, inline='always')
+def _row_at(ring: FloatArray, period: int, step: int) -> tuple[int, int]:
+    """(n, the flat offset of step ``step``'s row in the sensors' record), the offset -1 if the row holds
+    another step (a row of conventions.record_width(n) = 13 + 3n numbers, conventions.record_offsets)."""
+    width = ring.shape[1]
+    i = (step // period) % ring.shape[0]
+    return (width - 13) // 3, i * width if ring[i, 0] == step else -1
 
 
 @njit(cache=True, inline='always')

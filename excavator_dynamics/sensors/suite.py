@@ -18,13 +18,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from fractions import Fraction
 from typing import Any
 
 import numpy as np
 
 from ..config import ConfigError
-from ..conventions import SensorInputs, record_offsets, record_width
+from ..conventions import SensorInputs, physics_clock, record_offsets, record_width, write_record
 from .config import SensorConfig
 from .gnss import GnssReceiver
 from .imu import ImuArray
@@ -46,12 +45,12 @@ def period_steps(rate_hz: float, physics_rate_hz: float, field: str) -> int:
 class _Group:
     """One group's schedule: its next sample time (the step, the time it is due for release)."""
 
-    __slots__ = ('latency_ns', 'name', 'next_release_ns', 'next_step', 'period', 'take')
+    __slots__ = ('latency_ns', 'next_release_ns', 'next_step', 'period', 'take')
 
-    def __init__(self, name: str, period: int, latency_ns: int,
+    def __init__(self, period: int, latency_ns: int,
                  take: Callable[[int, np.ndarray, int, int], Sequence[Any] | None]) -> None:
         #: take(stamp ns, ring, period, step): the group's samples of a recorded step (None: not taken)
-        self.name, self.period, self.latency_ns, self.take = name, period, latency_ns, take
+        self.period, self.latency_ns, self.take = period, latency_ns, take
         self.next_step = 0
         self.next_release_ns = latency_ns
 
@@ -73,7 +72,7 @@ class SensorSuite:
         self.config = config
         self.model = model
         self.physics_rate_hz = float(physics_rate_hz)
-        rate = Fraction(self.physics_rate_hz).limit_denominator(1000)
+        rate = physics_clock(physics_rate_hz)
         self._ns_num, self._ns_den = 1_000_000_000 * rate.denominator, rate.numerator
         root = np.random.SeedSequence(config.seed)
         imu_seed, gnss_seed, hyd_seed = root.spawn(3)
@@ -82,17 +81,17 @@ class SensorSuite:
         c = config
         if c.imu.enabled and c.imu.mounts:
             self.imus = imus = ImuArray(c.imu, model, imu_seed)
-            groups.append(_Group('imu', period_steps(c.imu.rate_hz, physics_rate_hz,
+            groups.append(_Group(period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
                                  round(c.imu.latency_s * 1e9), imus.take))
         if c.gnss.enabled:
             gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
-            groups.append(_Group('gnss', period_steps(c.gnss.rate_hz, physics_rate_hz,
+            groups.append(_Group(period_steps(c.gnss.rate_hz, physics_rate_hz,
                                                       f'{c.source}: sensors.gnss.rate_hz'),
                                  round(c.gnss.latency_s * 1e9), gnss.take))
         if c.hydraulic.enabled and hydraulic:
             self.transducers = HydraulicTransducers(c.hydraulic, hyd_seed)
-            groups.append(_Group('hydraulic', period_steps(c.hydraulic.rate_hz, physics_rate_hz,
+            groups.append(_Group(period_steps(c.hydraulic.rate_hz, physics_rate_hz,
                                                            f'{c.source}: sensors.hydraulic.rate_hz'),
                                  round(c.hydraulic.latency_s * 1e9), self._take_hydraulic))
         self.groups: tuple[_Group, ...] = tuple(groups)
@@ -120,7 +119,7 @@ class SensorSuite:
         if self.imus is not None:
             keys += self.imus.keys
         if self.gnss is not None:
-            keys += [*self.gnss.keys, 'gnss_heading']
+            keys += self.gnss.sample_keys
         if self.transducers is not None:
             keys.append('sensor_chamber_pressures')
             if self.config.hydraulic.pump_pressure:
@@ -172,18 +171,8 @@ class SensorSuite:
         """Record a given state as physics step ``step`` (offline: what the simulator's steps write), if a
         group samples there; its samples are computed when released. Rows are reused after the record's
         length (:attr:`ring`): release them in time."""
-        if not self.due(step):
-            return
-        n = self.model.dof
-        at_q, at_qd, at_qdd, chambers, pump, lengths = record_offsets(n)
-        row = self.ring[(step // self.period) % self.ring.shape[0]]
-        row[0] = step
-        row[at_q:at_q + n], row[at_qd:at_qd + n], row[at_qdd:at_qdd + n] = inputs.q, inputs.qd, inputs.qdd
-        if inputs.chamber_pressures_pa is not None:
-            row[chambers:chambers + 8] = np.ravel(inputs.chamber_pressures_pa)
-        row[pump] = inputs.pump_pressure_pa
-        if inputs.cylinder_lengths_m is not None:
-            row[lengths:lengths + 3] = inputs.cylinder_lengths_m
+        if self.due(step):
+            write_record(self.ring[(step // self.period) % self.ring.shape[0]], step, inputs)
 
     def _take_hydraulic(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> list[Any] | None:
         row = ring[(step // period) % ring.shape[0]]
