@@ -251,12 +251,13 @@ def test_the_imu_arrays_one_call_is_its_triads_one_by_one_and_its_state_theirs()
     model = load_model(foundation='deformable')
     cfg = parse_sensors({}, model=model).imu
     imus = ImuArray(cfg, model, np.random.SeedSequence(5))
+    imus.bank.block = 100           # blocks of 100 samples' draws: the 250 below cross two
     seeds = np.random.SeedSequence(5).spawn(len(cfg.mounts))
     triads = [[TriadErrors(e, cfg.rate_hz, s, noise=cfg.noise) for e, s in zip((cfg.gyro, cfg.accel), ss.spawn(2),
                                                                                strict=True)] for ss in seeds]
     q, qd, qdd = _trajectory(model)
     copy = None
-    for i, t in enumerate(np.arange(250) * 0.01):          # more than the bank's block of draws
+    for i, t in enumerate(np.arange(250) * 0.01):
         rate, force = imus.ideal(q(t), qd(t), qdd(t))
         want = [[g.apply(r), a.apply(f)] for (g, a), r, f in zip(triads, rate, force, strict=True)]
         samples = imus.sample(0, q(t), qd(t), qdd(t))

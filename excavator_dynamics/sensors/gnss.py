@@ -18,7 +18,7 @@ import numpy as np
 from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
 from .config import GnssConfig
 from .kernel import antenna_enu
-from .messages import MessageLayout, SampleTime, message_chunk
+from .messages import MessageLayout, MessagePacker, SampleTime
 from .noise import NormalDraws
 
 #: sensor_msgs/NavSatStatus values, by fix status (fix and float are both carrier-phase: GBAS; none: no fix)
@@ -68,7 +68,7 @@ class GnssSamples(SampleTime):
     __slots__ = ('numbers', 'receiver', 'status', 'yaw_rad')
 
     def __init__(self, receiver: GnssReceiver, stamp_ns: int, status: str, numbers: list[float], yaw_rad: float,
-                 messages: tuple[memoryview, ...] | None = None) -> None:
+                 messages: tuple[bytes, ...] | None = None) -> None:
         super().__init__(receiver.sample_keys, stamp_ns, messages)
         self.receiver, self.status, self.numbers, self.yaw_rad = receiver, status, numbers, yaw_rad
 
@@ -109,16 +109,13 @@ class GnssReceiver:
         self.variance = {status: np.array([h, h, v]) ** 2 for status, (h, v) in config.sigma_m.items()}
         for variance in self.variance.values():
             variance.setflags(write=False)
-        #: by fix status, where its sample times go in their messages' bytes (:meth:`write_messages`), and
-        #: the places of the next ones
-        self._layouts: dict[str, MessageLayout] = {}
-        self._rows: dict[str, list[tuple[np.ndarray, int, tuple[memoryview, ...]]]] = {}
+        #: by fix status, its sample times' messages made from their numbers (:meth:`write_messages`)
+        self._packers: dict[str, MessagePacker] = {}
 
     def write_messages(self, status: str, layout: MessageLayout) -> None:
-        """From now on, write each sample time of fix status ``status`` (fix or float) into a copy of the
-        layout's template as well (:attr:`GnssSamples.messages`; the slots of :attr:`GnssSamples.numbers`)."""
-        self._layouts[status] = layout
-        self._rows[status] = []
+        """From now on, make each sample time of fix status ``status`` (fix or float) its messages' bytes as well
+        (:attr:`GnssSamples.messages`: the layout's template with :attr:`GnssSamples.numbers` at its slots)."""
+        self._packers[status] = MessagePacker(layout)
 
     def set_fix_status(self, status: str) -> None:
         if status not in STATUS_CODE:
@@ -170,18 +167,9 @@ class GnssReceiver:
         yaw = math.atan2(n2 - n1, e2 - e1) - self.baseline_yaw
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
         numbers = [lat1, lon1, alt1, lat2, lon2, alt2, math.sin(0.5 * yaw), math.cos(0.5 * yaw)]
-        samples = GnssSamples(self, stamp_ns, status, numbers, yaw)
-        layout = self._layouts.get(status)
-        if layout is not None:
-            rows = self._rows[status]
-            if not rows:
-                rows = self._rows[status] = message_chunk(layout)
-            f8, offset, samples.messages = rows.pop()
-            f8[offset + layout.f8_dst] = numbers
-            u4 = f8.view('<u4')
-            u4[2 * offset + layout.stamp_dst[0]] = stamp_ns // 1_000_000_000
-            u4[2 * offset + layout.stamp_dst[1]] = stamp_ns % 1_000_000_000
-        return samples
+        packer = self._packers.get(status)
+        return GnssSamples(self, stamp_ns, status, numbers, yaw,
+                           None if packer is None else packer.pack(numbers, stamp_ns))
 
     def state(self) -> dict:
         return {'rng': self._draws.state(), 'fix_status': self.fix_status}

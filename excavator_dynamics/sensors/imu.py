@@ -20,12 +20,10 @@ import numpy as np
 from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
 from .config import ImuConfig, ImuMount
 from .kernel import imu_constants, imu_measure
-from .messages import CHUNK, MessageLayout, SampleTime, message_chunk
+from .messages import MessageLayout, SampleTime, message_chunk
 from .noise import TriadBank, TriadErrors
 
-_NO_BYTES = np.zeros(0)                     # the kernel's message arguments of an array without messages
-_NO_SLOTS = np.zeros(0, dtype=np.int64)
-_IDEAL = np.full(1, -1, dtype=np.int64)     # the kernel's draw count of ideal values (no errors)
+_IDEAL = np.full(1, -1.0)                   # the kernel's errors of ideal values: no draw taken, none to take
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -94,41 +92,38 @@ class ImuArray:
         self.frames = tuple(mo.frame_id for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
-        # what the kernel needs of the mounts, once: the point from the body's mass centre C_p (C0 for the
-        # chassis), R_BS^T, with the triads' constants
-        self._imu = imu_constants(self.bodies, self.points - model.mass_centres_m[self.bodies],
-                                  np.transpose(self.r_bs, (0, 2, 1)), float(model.params.gravity_m_s2),
-                                  self.bank.matrix, self.bank.consts)
-        self._p = model.bound_parameters       # its kinematics (no payload changes them)
         self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
-        self._messages: MessageLayout | None = None
-        self._slots = _NO_SLOTS     # the messages' slots of the values, then of the stamps (none without)
-        #: the next sample times' places, popped from the end: (values (2m, 3), the messages' float64 buffer,
-        #: its offset, the sample time that reads them)
-        self._rows: list[tuple[np.ndarray, np.ndarray, int, ImuSamples]] = []
+        self.write_messages(None)
 
     def write_messages(self, messages: MessageLayout | None) -> None:
         """From now on, write each sample time (:meth:`take`) into a copy of ``messages``' template as well, in
         the same compiled call (:attr:`ImuSamples.messages`; the numbers' slots in the C order of the (2m, 3)
         values); None: no more."""
         self._messages = messages
-        self._slots = (_NO_SLOTS if messages is None else
-                       np.concatenate([messages.f8_dst, np.ravel(messages.stamp_dst)]).astype(np.int64))
-        self._rows = []
+        at = 0 if messages is None else len(messages.template) // 8    # the values, after the messages
+        none = np.zeros(0, dtype=np.int64)
+        # what the kernel needs of the model and the mounts, once: its kinematics (no payload changes them),
+        # the point from the body's mass centre C_p (C0 for the chassis), R_BS^T, the triads' constants and
+        # where a sample time goes in its place
+        self._imu = imu_constants(self.model.bound_parameters, self.bodies,
+                                  self.points - self.model.mass_centres_m[self.bodies],
+                                  np.transpose(self.r_bs, (0, 2, 1)), float(self.model.params.gravity_m_s2),
+                                  self.bank.matrix, self.bank.consts, at,
+                                  none if messages is None else messages.f8_dst,
+                                  none if messages is None else messages.stamp_dst)
+        #: the next sample times' places, popped from the end: (the buffer's float64 view, the place's offset,
+        #: the sample time that reads it)
+        self._rows: list[tuple[np.ndarray, int, ImuSamples]] = []
 
-    def _chunk(self) -> list[tuple[np.ndarray, np.ndarray, int, ImuSamples]]:
-        """The next sample times' places (:attr:`_rows`): values and messages' bytes (:meth:`write_messages`)
-        allocated at once and never reused (so a sample's values and bytes stay its own), each with the
-        :class:`ImuSamples` that reads them: a list's pop where a np.empty costs 15 µs after the physics
-        thread's sleep (docs/performance.md)."""
-        values = np.empty((CHUNK, 2 * len(self.mounts), 3))
-        msg = self._messages
-        if msg is None:
-            rows = [(v, _NO_BYTES, 0, ImuSamples(self, 0, v)) for v in values[::-1]]
-        else:
-            rows = [(v, f8, offset, ImuSamples(self, 0, v, views))
-                    for v, (f8, offset, views) in zip(values[::-1], message_chunk(msg), strict=True)]
-        return rows
+    def _chunk(self) -> list[tuple[np.ndarray, int, ImuSamples]]:
+        """The next sample times' places (:attr:`_rows`): the messages' bytes (:meth:`write_messages`) and the
+        values after them, allocated at once and never reused (so a sample's values and bytes stay its own),
+        each with the :class:`ImuSamples` that reads them: a list's pop where a np.empty costs 15 µs after the
+        physics thread's sleep (docs/performance.md)."""
+        m = len(self.mounts)
+        at = 0 if self._messages is None else len(self._messages.template) // 8
+        return [(f8, offset, ImuSamples(self, 0, f8[offset + at:offset + at + 6 * m].reshape(2 * m, 3), views))
+                for f8, offset, views in message_chunk(self._messages, 6 * m)]
 
     def sensor_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each sensor frame's rotation (m, 3, 3; S -> world) and origin (m, 3) in the paper's world frame,
@@ -149,15 +144,13 @@ class ImuArray:
         if not rows:
             rows = self._rows = self._chunk()
         place = rows.pop()
-        out, cdr, offset, samples = place
+        f8, offset, samples = place
         bank = self.bank
-        used = bank.used if errors else _IDEAL
-        taken = imu_measure(ring, period, step, self._p, self._imu, bank.bias, bank.blocks, used, out, cdr,
-                            self._slots, offset, stamp_ns)
+        state = bank.kernel_state if errors else _IDEAL
+        taken = imu_measure(ring, period, step, self._imu, state, f8, offset, stamp_ns)
         if taken == 2:                  # the block's draws all taken: the next block
             bank.refill()
-            taken = imu_measure(ring, period, step, self._p, self._imu, bank.bias, bank.blocks, used, out, cdr,
-                                self._slots, offset, stamp_ns)
+            taken = imu_measure(ring, period, step, self._imu, bank.kernel_state, f8, offset, stamp_ns)
         if taken:
             rows.append(place)          # unused: the next sample time's
             return None

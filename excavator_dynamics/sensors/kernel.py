@@ -21,40 +21,50 @@ TURN_ON, PHI, GM_DRIVE, RW_STEP, SIGMA_WHITE, RANGE, RESOLUTION, NOISE = 0, 3, 4
 CONST_COLUMNS = 10
 
 
-def imu_constants(bodies: np.ndarray, r: FloatArray, r_sb: FloatArray, gravity: float, matrix: FloatArray,
-                  consts: FloatArray) -> FloatArray:
-    """m IMUs' constants in one array, :func:`imu_measure`'s ``imu``: each IMU's body, its place ``r`` (m, 3)
-    from the body's mass centre, ``r_sb`` (m, 3, 3) = R_BS^T, gravity, and the 2m triads' ``matrix`` (2m, 3, 3)
-    and ``consts`` (2m, :data:`CONST_COLUMNS`)."""
-    return np.concatenate([np.ravel(r), np.ravel(r_sb), np.ravel(matrix), np.ravel(consts),
-                           np.asarray(bodies, dtype=float), [gravity]])
+def imu_constants(p: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray, gravity: float,
+                  matrix: FloatArray, consts: FloatArray, values_at: int, value_slots: np.ndarray,
+                  stamp_slots: np.ndarray) -> FloatArray:
+    """m IMUs' constants in one array, :func:`imu_measure`'s ``imu``: the model's bound parameters ``p`` (its
+    kinematics), then m, where a sample time's values go in its place of the buffer (``values_at``, float64s
+    from the place's start; also at ``value_slots``, the C order of the (2m, 3) values, and its stamp at the
+    uint32 ``stamp_slots``, m seconds then m nanoseconds: its messages' numbers, none without messages), each
+    IMU's place ``r`` (m, 3) from its body's mass centre, ``r_sb`` (m, 3, 3) = R_BS^T, the 2m triads'
+    ``matrix`` (2m, 3, 3) and ``consts`` (2m, :data:`CONST_COLUMNS`), each IMU's body and gravity; the last
+    number is where the IMUs' part starts (one array: numba checks and converts every array argument of a
+    call from Python, tens of µs after the physics thread's sleep)."""
+    m = len(bodies)
+    part = np.concatenate([[m, values_at, np.size(value_slots), np.size(stamp_slots)], np.ravel(r), np.ravel(r_sb),
+                           np.ravel(matrix), np.ravel(consts), np.asarray(bodies, dtype=float), [gravity],
+                           np.ravel(value_slots), np.ravel(stamp_slots)])
+    return np.concatenate([p, part, [p.size]])
 
 
 @njit(cache=True)
-def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: FloatArray, bias: FloatArray,
-                draws: FloatArray, used: np.ndarray, out: FloatArray, cdr: FloatArray, slots: np.ndarray,
+def imu_measure(ring: FloatArray, period: int, step: int, imu: FloatArray, state: FloatArray, buffer: FloatArray,
                 offset: int, stamp_ns: int) -> int:
-    """m IMUs' measurements of the recorded physics step ``step`` into ``out`` (2m, 3): rows 0..m-1 the angular
-    rates, m..2m-1 the specific forces, each in its sensor frame.
+    """m IMUs' measurements of the recorded physics step ``step``: the (2m, 3) values (rows 0..m-1 the angular
+    rates, m..2m-1 the specific forces, each in its sensor frame) written into the float64 ``buffer`` at the
+    place that starts at ``offset`` (and into its messages' bytes there, stamped ``stamp_ns``: the places of
+    :func:`imu_constants`).
 
     The state is the sensors' record's row of ``step`` in ``ring`` (conventions.record_offsets: q, qd, qdd;
-    row (step // period) % rows); the recursive kinematics are those of the model's bound parameters ``p``
-    (:meth:`ExcavatorModel.point_motions`'). ``imu``: the constants (:func:`imu_constants`): IMU j on body
-    ``bodies[j]`` at ``r[j]`` from the body's mass centre, ``r_sb[j]`` = R_BS^T; f_B = a_C + eps x r + omega
-    (omega . r) - r |omega|^2 + g (R_WB's last row). With ``used[0]`` >= 0, each row's triad errors
-    (``matrix``, ``consts``: :data:`TURN_ON` ..., ``bias`` (2, 2m, 3): the Gauss-Markov and the random-walk
-    biases, advanced in place; ``draws[used[0]]`` (3, 2m, 3): this sample's standard normal draws of the
-    drive, the walk and the white noise, the next row of a :class:`~.noise.TriadBank`'s block, ``used[0]``
-    counted on): y = M x + turn-on + biases + white, clipped to +-range, rounded to the resolution; a row
-    without noise only clipped and rounded; ``used[0]`` < 0: the ideal values. The values also go into their
-    messages' bytes: the float64 buffer ``cdr`` at ``offset``, at ``slots``' first 6m (C order of ``out``),
-    the stamp's seconds and nanoseconds at the uint32 slots of its last 2m (m seconds, then m nanoseconds)
-    (an empty ``cdr``: none). Returns 0 when measured; 1, with nothing measured or advanced, if the row holds
-    another step (not recorded) or q, qd or qdd is not finite (a divergence); 2, with nothing done, if the
-    block has no draw left (refill it, call again).
+    row (step // period) % rows); the recursive kinematics are those of the model's bound parameters that
+    ``imu`` starts with (:meth:`ExcavatorModel.point_motions`'). ``imu``: the constants
+    (:func:`imu_constants`): IMU j on body ``bodies[j]`` at ``r[j]`` from the body's mass centre, ``r_sb[j]``
+    = R_BS^T; f_B = a_C + eps x r + omega (omega . r) - r |omega|^2 + g (R_WB's last row). ``state`` (a
+    :class:`~.noise.TriadBank`'s): the draws taken k, the (2, 2m, 3) Gauss-Markov and random-walk biases,
+    advanced in place, then the block of draws, (3, 2m, 3) a sample: the drive, the walk and the white noise.
+    With k >= 0, each row's triad errors (``matrix``, ``consts``: :data:`TURN_ON` ..., the biases, the
+    block's row k, k counted on): y = M x + turn-on + biases + white, clipped to +-range, rounded to the
+    resolution; a row without noise only clipped and rounded; k < 0: the ideal values. Returns 0 when
+    measured; 1, with nothing measured or advanced, if the row holds another step (not recorded) or q, qd or
+    qdd is not finite (a divergence); 2, with nothing done, if the block has no draw left (refill it, call
+    again).
     """
-    k = used[0]
-    if k >= draws.shape[0]:
+    c = int(imu[imu.shape[0] - 1])
+    m = int(imu[c])
+    k = int(state[0])
+    if k >= 0 and 1 + 12 * m + 18 * m * (k + 1) > state.shape[0]:
         return 2
     n, at = _row_at(ring, period, step)
     if at < 0:
@@ -62,28 +72,36 @@ def imu_measure(ring: FloatArray, period: int, step: int, p: FloatArray, imu: Fl
     q, qd, qdd = window(ring, at + 1, (n,)), window(ring, at + 1 + n, (n,)), window(ring, at + 1 + 2 * n, (n,))
     if not (_finite(q) and _finite(qd) and _finite(qdd)):
         return 1
-    m = out.shape[0] // 2
-    r, r_sb = window(imu, 0, (m, 3)), window(imu, 3 * m, (m, 3, 3))
-    matrix, consts = window(imu, 12 * m, (2 * m, 3, 3)), window(imu, 30 * m, (2 * m, CONST_COLUMNS))
-    bodies = window(imu, 50 * m, (m,))
-    args = unpack(p)
+    values_at, value_slots, stamp_slots = int(imu[c + 1]), int(imu[c + 2]), int(imu[c + 3])
+    c += 4
+    r, r_sb = window(imu, c, (m, 3)), window(imu, c + 3 * m, (m, 3, 3))
+    matrix, consts = window(imu, c + 12 * m, (2 * m, 3, 3)), window(imu, c + 30 * m, (2 * m, CONST_COLUMNS))
+    bodies = window(imu, c + 50 * m, (m,))
+    gravity = imu[c + 51 * m]
+    slots = c + 51 * m + 1
+    args = unpack(imu)
     ws = np.empty(workspace_size(n))
     _kinematics_into(q, qd, args[0], args[4], args[5], args[6], ws)
-    _ideal_into(ws, qdd, bodies, r, r_sb, imu[51 * m], out)
+    out = window(buffer, offset + values_at, (2 * m, 3))
+    _ideal_into(ws, qdd, bodies, r, r_sb, gravity, out)
     if k >= 0:
-        _errors_into(matrix, consts, bias, draws[k], out)
-        used[0] = k + 1
-    if cdr.shape[0]:
-        values = out.reshape(-1)
-        for k in range(6 * m):
-            cdr[offset + slots[k]] = values[k]
-        u4 = cdr.view(np.uint32)
+        bias = window(state, 1, (2, 2 * m, 3))
+        _errors_into(matrix, consts, bias, window(state, 1 + 12 * m + 18 * m * k, (3, 2 * m, 3)), out)
+        state[0] = k + 1
+    values = window(buffer, offset + values_at, (6 * m,))
+    for i in range(value_slots):
+        buffer[offset + int(imu[slots + i])] = values[i]
+    if stamp_slots:
+        u4 = buffer.view(np.uint32)
         sec, nsec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
-        for j in range(m):
-            u4[2 * offset + slots[6 * m + j]] = sec
-            u4[2 * offset + slots[7 * m + j]] = nsec
+        at_stamps = slots + value_slots
+        for j in range(stamp_slots // 2):
+            u4[2 * offset + int(imu[at_stamps + j])] = sec
+            u4[2 * offset + int(imu[at_stamps + stamp_slots // 2 + j])] = nsec
     keep_alive(ring)
     keep_alive(imu)
+    keep_alive(state)
+    keep_alive(buffer)
     return 0
 
 
