@@ -104,6 +104,21 @@ def write_record(row: np.ndarray, step: int, inputs: SensorInputs) -> None:
         row[lengths:lengths + 3] = inputs.cylinder_lengths_m
 
 
+def record_row(ring: np.ndarray, period: int, step: int) -> np.ndarray:
+    """The row of the sensors' record ``ring`` that holds physics step ``step`` (a multiple of ``period``):
+    row (step // period) % rows (:func:`record_offsets`; its column 0 says which step it holds)."""
+    return ring[(step // period) % ring.shape[0]]
+
+
+def given_record(q: np.ndarray, qd: np.ndarray | None = None, qdd: np.ndarray | None = None) -> np.ndarray:
+    """A record of one row (period 1) holding a given state as step 0, zeros for qd and qdd not given: what
+    the sensors' offline calls read (their ``sample`` at a given state)."""
+    rest = np.zeros(len(q))
+    record = np.zeros((1, record_width(len(q))))
+    write_record(record[0], 0, SensorInputs(q, rest if qd is None else qd, rest if qdd is None else qdd))
+    return record
+
+
 def physics_clock(rate_hz: float) -> Fraction:
     """A physics rate as the node's clock keeps it: a fraction of denominator <= 1000, whose steps' stamps are
     whole nanoseconds (the node, its sensors, a replay of its recording)."""

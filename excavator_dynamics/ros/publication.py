@@ -177,13 +177,10 @@ class StatePublication:
         for samples in released:
             views = getattr(samples, 'messages', None)
             pairs = encode(samples) if views is None else zip(samples.keys, map(bytes, views))
-            if sent is None:
-                for key, data in pairs:
-                    raw[key](data)
-                continue
             for key, data in pairs:
                 raw[key](data)
-                sent(key, data)
+                if sent is not None:
+                    sent(key, data)
 
     def terrain(self, points_m: np.ndarray, t_ns: int) -> None:
         """``~/terrain``: (N, 3) float32 points in the odom frame (REP 103)."""

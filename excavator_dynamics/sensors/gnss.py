@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
+from ..conventions import R_REP_PAPER, given_record
 from .config import GnssConfig
 from .kernel import antenna_enu
 from .messages import MessageLayout, MessagePacker, SampleTime
@@ -102,7 +102,6 @@ class GnssReceiver:
         (rng,) = [np.random.Generator(np.random.PCG64(s)) for s in seed.spawn(1)]
         self._draws = NormalDraws(rng, 6)      # both antennas' east, north, up
         self._p = model.bound_parameters       # its kinematics (no payload changes them)
-        self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
         self._enu = np.empty((len(self.points), 3))
         self.fix_status = fix_status
         #: the fixes' ENU variance diagonal by fix status (read-only: every fix of a status shares it)
@@ -122,12 +121,6 @@ class GnssReceiver:
             raise ValueError(f'gnss fix status must be one of {", ".join(STATUS_CODE)}, got {status!r}')
         self.fix_status = status
 
-    def _given_state(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
-        """A record (step 0, period 1) of the given state (qd only checked: zeros if None)."""
-        rest = np.zeros(self.model.dof)
-        write_record(self._given[0], 0, SensorInputs(q, rest if qd is None else qd, rest))
-        return self._given
-
     def _enu_at(self, ring: np.ndarray, period: int, step: int) -> np.ndarray | None:
         if not antenna_enu(ring, period, step, self._p, self.points, self.enu_from_paper, self._enu):
             return None
@@ -136,11 +129,11 @@ class GnssReceiver:
     def antenna_enu(self, q: np.ndarray, qd: np.ndarray | None = None) -> np.ndarray | None:
         """(2, 3) the antennas' phase centres in the datum's ENU (m) at q, in one compiled call
         (:func:`.kernel.antenna_enu`); None if the state is not finite. The receiver's own array: read it at once."""
-        return self._enu_at(self._given_state(q, qd), 1, 0)
+        return self._enu_at(given_record(q, qd), 1, 0)
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray | None = None) -> Sequence[Any] | None:
         """The fixes of both antennas and the heading at the given state (:meth:`take`)."""
-        return self.take(stamp_ns, self._given_state(q, qd), 1, 0)
+        return self.take(stamp_ns, given_record(q, qd), 1, 0)
 
     def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> Sequence[Any] | None:
         """The fixes of both antennas and the heading (:class:`GnssSamples`; without a fix, a list of the

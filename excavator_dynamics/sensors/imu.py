@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..conventions import R_REP_PAPER, SensorInputs, record_width, write_record
+from ..conventions import R_REP_PAPER, given_record
 from .config import ImuConfig, ImuMount
 from .kernel import imu_constants, imu_measure
 from .messages import MessageLayout, SampleTime, message_chunk
@@ -92,7 +92,6 @@ class ImuArray:
         self.frames = tuple(mo.frame_id for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
-        self._given = np.zeros((1, record_width(model.dof)))     # a record of one given state (sample())
         self.write_messages(None)
 
     def write_messages(self, messages: MessageLayout | None) -> None:
@@ -100,7 +99,8 @@ class ImuArray:
         the same compiled call (:attr:`ImuSamples.messages`; the numbers' slots in the C order of the (2m, 3)
         values); None: no more."""
         self._messages = messages
-        at = 0 if messages is None else len(messages.template) // 8    # the values, after the messages
+        #: where a sample time's values start in its place (float64s): after its messages' bytes
+        self._values_at = at = 0 if messages is None else len(messages.template) // 8
         none = np.zeros(0, dtype=np.int64)
         # what the kernel needs of the model and the mounts, once: its kinematics (no payload changes them),
         # the point from the body's mass centre C_p (C0 for the chassis), R_BS^T, the triads' constants and
@@ -120,8 +120,7 @@ class ImuArray:
         values after them, allocated at once and never reused (so a sample's values and bytes stay its own),
         each with the :class:`ImuSamples` that reads them: a list's pop where a np.empty costs 15 µs after the
         physics thread's sleep (docs/performance.md)."""
-        m = len(self.mounts)
-        at = 0 if self._messages is None else len(self._messages.template) // 8
+        m, at = len(self.mounts), self._values_at
         return [(f8, offset, ImuSamples(self, 0, f8[offset + at:offset + at + 6 * m].reshape(2 * m, 3), views))
                 for f8, offset, views in message_chunk(self._messages, 6 * m)]
 
@@ -157,14 +156,9 @@ class ImuArray:
         samples.stamp_ns = stamp_ns
         return samples
 
-    def _given_state(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """A record (step 0, period 1) of the given state."""
-        write_record(self._given[0], 0, SensorInputs(q, qd, qdd))
-        return self._given
-
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        samples = self.take(0, self._given_state(q, qd, qdd), 1, 0, errors=False)
+        samples = self.take(0, given_record(q, qd, qdd), 1, 0, errors=False)
         if samples is None:
             raise ValueError('ImuArray.ideal: the state (q, qd, qdd) is not finite')
         m = len(self.mounts)
@@ -172,7 +166,7 @@ class ImuArray:
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> ImuSamples | None:
         """Every IMU's measurement at the given state (q, qd, qdd), stamped ``stamp_ns`` (:meth:`take`)."""
-        return self.take(stamp_ns, self._given_state(q, qd, qdd), 1, 0)
+        return self.take(stamp_ns, given_record(q, qd, qdd), 1, 0)
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

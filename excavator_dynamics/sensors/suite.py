@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigError
-from ..conventions import SensorInputs, physics_clock, record_offsets, record_width, write_record
+from ..conventions import SensorInputs, physics_clock, record_offsets, record_row, record_width, write_record
 from .config import SensorConfig
 from .gnss import GnssReceiver
 from .imu import ImuArray
@@ -172,10 +172,10 @@ class SensorSuite:
         group samples there; its samples are computed when released. Rows are reused after the record's
         length (:attr:`ring`): release them in time."""
         if self.due(step):
-            write_record(self.ring[(step // self.period) % self.ring.shape[0]], step, inputs)
+            write_record(record_row(self.ring, self.period, step), step, inputs)
 
     def _take_hydraulic(self, stamp_ns: int, ring: np.ndarray, period: int, step: int) -> list[Any] | None:
-        row = ring[(step // period) % ring.shape[0]]
+        row = record_row(ring, period, step)
         n = self.model.dof
         at_q, at_qd, _, chambers, pump, lengths = record_offsets(n)
         if row[0] != step or not math.isfinite(float(row[at_q:at_qd + n].sum() + row[chambers:pump + 1].sum())):

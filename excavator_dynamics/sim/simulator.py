@@ -10,7 +10,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray, record_offsets
+from ..conventions import ACTUATIONS, R_REP_PAPER, FloatArray, record_offsets, record_row
 from ..dynamics import bound
 from ..dynamics import kernel as k
 from ..dynamics.model import ExcavatorModel, ModelData
@@ -310,7 +310,7 @@ class Simulator:
         h = self.hydraulics
         if h is not None:
             _, _, _, chambers, pump, lengths = record_offsets(self.model.dof)
-            row = ring[(step // period) % ring.shape[0]]
+            row = record_row(ring, period, step)
             row[chambers:chambers + 8] = h.chamber_pressures_pa.reshape(-1)
             row[pump] = h.pump_pressure_pa
             row[lengths:lengths + 3] = self.model.cylinder_lengths(self.q)
