@@ -419,7 +419,6 @@ def test_a_state_that_is_not_finite_gives_no_samples():
     record(suite, a, 900, later)         # step 800 not recorded
     record(clean, b, 200, later)
     assert suite.dropped_count == 2 * 7 and clean.dropped_count == 0
-    assert suite.sample_count == clean.sample_count == 2 * 2
     assert len(a) == len(b) == 4 and sum(map(len, a)) == 2 * 4 + 2 * 3
     np.testing.assert_array_equal(numbers(a), numbers(b))
 

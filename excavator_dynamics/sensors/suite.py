@@ -105,8 +105,7 @@ class SensorSuite:
         #: the first sample time's release time ns: a publication checks it alone
         self.next_release_ns = _NEVER
         self._update_next()
-        self.sample_count = 0           # the groups' sample times taken
-        self.dropped_count = 0          # ... and not taken: a state not finite, or a step not recorded
+        self.dropped_count = 0          # the groups' sample times not taken: a state not finite, a step not recorded
 
     def stamp_ns(self, step: int) -> int:
         """The sim time of physics step ``step``, whole nanoseconds (as the node's clock)."""
@@ -214,7 +213,6 @@ class SensorSuite:
                     if samples is None:
                         self.dropped_count += 1
                     else:
-                        self.sample_count += 1
                         out.append((release, samples) if timed else samples)
                     step += g.period
                     release = step * num // den + latency
