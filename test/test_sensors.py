@@ -434,3 +434,16 @@ def test_the_sensor_bench_tells_the_batches_that_sample_or_release():
     cycle, busy = _busy_classes(suite, 4, 1_000_000)
     assert cycle == 100
     assert set(range(0, 100, 4)) - busy == {4, 12, 24, 32, 44, 52, 64, 72, 84, 92}
+
+
+def test_the_sensor_bench_counts_what_the_busy_batches_cost_beyond_the_clean_ones():
+    """The batch measure's arithmetic on batches of known cost: at 1 kHz with a schedule of 100 steps, two
+    busy places costing 50 and 150 µs beyond clean batches of 300 µs are 2 ms of CPU a second, which is
+    2 / (22 - 2) = 10 % of a node at 0.022 cores."""
+    from excavator_dynamics.bench.sensors import _batch_fraction
+    batches = [(c, 300_000 + d) for c in (4, 12, 24) for d in (-1_000, 1_000)]     # clean: 300 µs on average
+    batches += [(0, 340_000), (0, 360_000), (8, 450_000)]
+    clean, cpu_s, fraction = _batch_fraction(batches, {0, 8}, 100, 1000.0, 0.022)
+    assert clean == pytest.approx(300e-6, rel=1e-12)
+    assert cpu_s == pytest.approx(2e-3, rel=1e-12)
+    assert fraction == pytest.approx(0.1, rel=1e-12)

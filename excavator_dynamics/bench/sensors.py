@@ -70,14 +70,30 @@ def _busy_classes(suite: Any, batch: int, step_ns: int) -> tuple[int, set[int]]:
     return cycle, busy
 
 
-def _sensor_batches(node: Any, seconds: float) -> dict[str, float]:
+def _batch_fraction(timed_batches: list[tuple[int, int]], busy: set[int], cycle: int, rate_hz: float,
+                    share: float) -> tuple[float, float, float]:
+    """(the clean batches' mean CPU s, the sensors' CPU s a second, their fraction of the node's CPU without
+    them) of batches timed as (place in the schedule, thread CPU ns), the node at ``share`` cores."""
+    by_class: dict[int, list[int]] = {}
+    for c, ns in timed_batches:
+        by_class.setdefault(c, []).append(ns)
+    mean = {c: float(np.mean(v)) * 1e-9 for c, v in by_class.items()}
+    clean = float(np.mean([m for c, m in mean.items() if c not in busy]))
+    extra_s = sum(m - clean for c, m in mean.items() if c in busy)        # CPU s a cycle of sim time
+    cpu_s = extra_s * rate_hz / cycle                                     # a sim s = a wall s in real time
+    return clean, cpu_s, cpu_s / (share - cpu_s)
+
+
+def _sensor_batches(node: Any, seconds: float, parts: int = 4) -> dict[str, float]:
     """The physics thread's CPU (``time.thread_time_ns``) of each batch over ``seconds`` of real time with the
     sensors on, by the batch's place in their schedule (:func:`_busy_classes`): the sensors' cost is what the
     batches that sample or release cost beyond those that do neither. Both kinds interleave at the
     publication rate, so the machine's drift, which swamps the switched measure's quartiles, cancels; what
     the sensors' code does to the clean batches after it (their caches) is not in it, nor other threads. The
     batches that also send ``~/terrain`` (once a ``terrain_period_s``, always in the same place of the
-    schedule, one that records the GNSS's state) are left out: their cloud is not the sensors'."""
+    schedule, one that records the GNSS's state) are left out: their cloud is not the sensors'. The same
+    figure of each of ``parts`` equal spans of the run (``batch_sensors_fraction_min`` / ``_max``) tells
+    how much the machine's spells move it within one run."""
     core, suite = node.core, node.sensors
     cycle, busy = _busy_classes(suite, core.steps_per_publish, core.time_ns(1))
     timed_batches: list[tuple[int, int]] = []
@@ -93,20 +109,20 @@ def _sensor_batches(node: Any, seconds: float) -> dict[str, float]:
         return bool(ok)
     with node._lock:
         core._batch = timed
-    cpu0, wall0 = time.process_time(), time.perf_counter()
-    time.sleep(seconds)
-    share = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    spans = []                              # (first batch, last batch, process CPU s, wall s) of each part
+    for _ in range(parts):
+        first, cpu0, wall0 = len(timed_batches), time.process_time(), time.perf_counter()
+        time.sleep(seconds / parts)
+        spans.append((first, len(timed_batches), time.process_time() - cpu0, time.perf_counter() - wall0))
     with node._lock:
         del core._batch
-    by_class: dict[int, list[int]] = {}
-    for c, ns in timed_batches:
-        by_class.setdefault(c, []).append(ns)
-    mean = {c: float(np.mean(v)) * 1e-9 for c, v in by_class.items()}
-    clean = float(np.mean([m for c, m in mean.items() if c not in busy]))
-    extra_s = sum(m - clean for c, m in mean.items() if c in busy)        # CPU s a cycle of sim time
-    cpu_s = extra_s * float(core.rate_hz) / cycle                         # a sim s = a wall s in real time
+    rate = float(core.rate_hz)
+    share = sum(cpu for *_, cpu, _ in spans) / sum(wall for *_, wall in spans)
+    clean, cpu_s, fraction = _batch_fraction(timed_batches, busy, cycle, rate, share)
+    each = [_batch_fraction(timed_batches[a:b], busy, cycle, rate, cpu / wall)[2] for a, b, cpu, wall in spans]
     return {'batch_clean_us': 1e6 * clean, 'batch_sensors_cpu_ms_s': 1e3 * cpu_s,
-            'batch_sensors_fraction': cpu_s / (share - cpu_s), 'batch_cpu_share': share,
+            'batch_sensors_fraction': fraction, 'batch_sensors_fraction_min': min(each),
+            'batch_sensors_fraction_max': max(each), 'batch_parts': parts, 'batch_cpu_share': share,
             'batch_count': len(timed_batches), 'batch_seconds': seconds}
 
 
@@ -131,8 +147,9 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
     ``overhead_p75`` (of the cycles' ratios: the spread), ``publish_rate_hz_with`` and the settings.
 
     Then ``batch_s`` seconds with the sensors on, timed batch by batch (:func:`_sensor_batches`):
-    ``batch_sensors_fraction`` (the sensors' physics-thread CPU over the node's CPU without it), with
-    ``batch_sensors_cpu_ms_s`` and ``batch_clean_us`` (a batch that neither samples nor releases).
+    ``batch_sensors_fraction`` (the sensors' physics-thread CPU over the node's CPU without it), its
+    least and greatest over the run's four spans, with ``batch_sensors_cpu_ms_s`` and ``batch_clean_us``
+    (a batch that neither samples nor releases).
     """
     from rclpy.parameter import Parameter
 
@@ -215,4 +232,6 @@ def format_sensor_bench(r: Mapping[str, float]) -> str:
             f'{r["batch_cpu_share"]:.3f} cores): the batches that sample or release cost '
             f'{r["batch_sensors_cpu_ms_s"]:.2f} ms of the physics thread a second beyond those that do neither '
             f'({r["batch_clean_us"]:.0f} us each) = {100 * r["batch_sensors_fraction"]:+.1f} % of the node\'s '
-            f'CPU without them (target <= 10 %)')
+            f'CPU without them (its {r["batch_parts"]} spans of {r["batch_seconds"] / r["batch_parts"]:g} s '
+            f'{100 * r["batch_sensors_fraction_min"]:+.1f} to {100 * r["batch_sensors_fraction_max"]:+.1f} %; '
+            f'target <= 10 %)')
