@@ -75,8 +75,11 @@ def bench_flood(duration_s: float = 20.0, *, rate_hz: float = 5600.0, valid_peri
 
     Returns:
         ``publish_rate_hz`` (state publications per wall second during the flood; 250 asked),
-        ``valid_sent``, ``valid_applied`` (within ``within_s`` of wall time of being sent), ``applied_fraction``,
-        ``malformed_sent``, ``rejected`` (counted by the node), ``cpu_share`` of the node's process,
+        ``valid_sent``, ``valid_accepted`` (the valid commands the node took and accepted: none drowned in
+        the flood; a command superseded by the next one before a physics step, as when the machine starves
+        the physics thread for a valid period, counts), ``valid_applied`` (within ``within_s`` of wall time of
+        being sent), ``applied_fraction``, ``malformed_sent``, ``rejected`` (counted by the node),
+        ``cpu_share`` of the node's process,
         ``real_time_factor`` (achieved during the flood), ``cpu_load``, ``load_average`` (1 min, at the end).
     """
     import subprocess
@@ -143,7 +146,8 @@ def bench_flood(duration_s: float = 20.0, *, rate_hz: float = 5600.0, valid_peri
     return {
         'rate_hz': rate_hz, 'duration_s': duration_s,
         'publish_rate_hz': (pubs1 - pubs0) / (wall1 - wall0),
-        'valid_sent': len(sent), 'valid_applied': ok, 'applied_fraction': ok / max(1, len(sent)),
+        'valid_sent': len(sent), 'valid_accepted': node.accepted_command_count, 'valid_applied': ok,
+        'applied_fraction': ok / max(1, len(sent)),
         'malformed_sent': 2 * malformed, 'rejected': rejected1 - rejected0,
         'cpu_share': (cpu1 - cpu0) / (wall1 - wall0),
         'real_time_factor': (steps1 - steps0) / node.physics_rate_hz / (wall1 - wall0),
@@ -161,7 +165,8 @@ def format_flood_bench(result: Mapping[str, float]) -> str:
     r = result
     return (f'flood of {r["rate_hz"]:.0f} malformed msgs/s on each command topic for {r["duration_s"]:.0f} s: '
             f'publication {r["publish_rate_hz"]:.1f} Hz (250 asked); valid commands applied within 0.2 s: '
-            f'{r["valid_applied"]:.0f} / {r["valid_sent"]:.0f} ({100 * r["applied_fraction"]:.0f} %); '
+            f'{r["valid_applied"]:.0f} / {r["valid_sent"]:.0f} ({100 * r["applied_fraction"]:.0f} %), accepted '
+            f'{r["valid_accepted"]:.0f}; '
             f'{r["rejected"]:.0f} of {r["malformed_sent"]:.0f} malformed rejected by the node (the rest were '
             f'dropped on the way), {r["command_cpu_us"]:.1f} us of CPU a command taken; node process CPU '
             f'{r["cpu_share"]:.2f} cores; real-time factor '
