@@ -183,6 +183,11 @@ class NormalDraws:
         self._rows, self._used = [], 0
 
 
+def _kernel_state(bias_gm: Any, bias_rw: Any, block: Any = ()) -> np.ndarray:
+    """A :class:`TriadBank`'s :attr:`~TriadBank.kernel_state`: no draw taken of ``block``, the biases, the block."""
+    return np.concatenate([[0.0], np.ravel(bias_gm), np.ravel(bias_rw), np.ravel(block)]).astype(float)
+
+
 class TriadBank:
     """Several :class:`TriadErrors` (an IMU array's gyroscopes and accelerometers) as arrays, for one compiled
     call of them all a sample (:func:`excavator_dynamics.sensors.kernel.imu_measure`, the same model as
@@ -223,8 +228,7 @@ class TriadBank:
         #: what the IMU kernel reads and advances: the draws taken of the block, the (2, m, 3) Gauss-Markov
         #: and random-walk biases, then the block, (3, m, 3) standard normal draws a sample (drive, walk, white
         #: noise; zeros without noise); none at first
-        self.kernel_state = np.concatenate([[0.0], np.ravel([x.bias_gm for x in t]),
-                                            np.ravel([x.bias_rw for x in t])])
+        self.kernel_state = _kernel_state([x.bias_gm for x in t], [x.bias_rw for x in t])
         self._block_states: list[list[Any]] = []       # each generator's state when the block was drawn
 
     @property
@@ -247,14 +251,14 @@ class TriadBank:
 
     def refill(self) -> None:
         """The next block of draws (every row of the last one taken): ``block`` samples' per generator."""
-        n, bias = self.block, self.kernel_state[1:1 + 6 * len(self.triads)]
+        n = self.block
         if self._noisy:
             self._block_states = [[g.bit_generator.state for g in kind] for kind in self._rngs]
             draws = [[g.standard_normal((n, 3)) for g in kind] for kind in self._rngs]
             block = np.stack([np.stack(kind, axis=1) for kind in draws], axis=1)
-        else:                           # zeros, drawn once
+        else:                           # zeros
             block = np.zeros((n, 3, len(self.triads), 3))
-        self.kernel_state = np.concatenate([[0.0], bias, np.ravel(block)])
+        self.kernel_state = _kernel_state(self.bias_gm, self.bias_rw, block)
 
     def _generator_states(self) -> list[list[Any]]:
         """Each generator's state now (by kind, by triad): the block's start re-drawn to the samples used."""
@@ -272,6 +276,5 @@ class TriadBank:
         for i, s in enumerate(states):
             for kind, name in zip(self._rngs, ('gm', 'rw', 'white'), strict=True):
                 kind[i].bit_generator.state = s[name]
-        self.kernel_state = np.concatenate([[0.0], np.ravel([s['bias_gm'] for s in states]),
-                                            np.ravel([s['bias_rw'] for s in states])]).astype(float)
+        self.kernel_state = _kernel_state([s['bias_gm'] for s in states], [s['bias_rw'] for s in states])
         self._block_states = []
