@@ -228,8 +228,8 @@ def test_replay_of_the_hydraulic_transducers(tmp_path):
 
 
 def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their_messages(tmp_path):
-    """The node publishes each sensor sample's CDR straight from a template (no message object): the bytes a
-    raw subscriber receives are rosbags' serialization of the message msg_conversions.sensors builds for the
+    """The node publishes each sensor sample's CDR straight from a template (no message object; the IMUs' from
+    their compiled call, through rcl): the bytes a raw subscriber receives are rosbags' serialization of the message msg_conversions.sensors builds for the
     same sample (every kind: IMU, fix, heading, chamber pressures, pump pressure; with and without a fix),
     and the recording holds those bytes, which rosbags reads back."""
     import threading
@@ -263,8 +263,11 @@ def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their
         released: list = []
         publish = pub.sensors
 
+        imu_published: list[bool] = []          # each IMU sample time: sent by its compiled call (through rcl)
+
         def capture(groups, sent=None):
             released.extend(s for samples in groups for s in samples)
+            imu_published.extend(samples.published for samples in groups if type(samples).__name__ == 'ImuSamples')
             publish(groups, sent)
         pub.sensors = capture
         h.step(300)
@@ -274,6 +277,9 @@ def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their
         h.wait_for(lambda: all(len(received[k]) == want[k] for k in keys))
         h.node.stop_recording()
     assert min(want.values()) >= 3 and sum(type(s).__name__ == 'FixSample' and s.status < 0 for s in released) >= 2
+    # all but the first (which teaches the IMU array its messages) and one computed ahead at the fix status's
+    # change went out from the IMUs' compiled call; their bytes are checked below with the others
+    assert len(imu_published) >= 45 and imu_published.count(False) <= 2, imu_published
     for key in keys:
         msgtype = tp.BY_KEY[key].msgtype
         samples = [s for s in released if s.key == key]

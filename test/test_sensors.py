@@ -447,3 +447,56 @@ def test_the_sensor_bench_counts_what_the_busy_batches_cost_beyond_the_clean_one
     assert clean == pytest.approx(300e-6, rel=1e-12)
     assert cpu_s == pytest.approx(2e-3, rel=1e-12)
     assert fraction == pytest.approx(0.1, rel=1e-12)
+
+
+def test_the_imus_compiled_call_hands_each_message_to_its_sink_at_release_and_never_ahead():
+    """With sinks (``ImuArray.publish_through``: what the node gives it, rcl's publish and its publishers),
+    each IMU's message bytes go to its sink, with its context, from the compiled call that measures a sample
+    time at its release: the bytes the recording keeps, in the form rcl_publish_serialized_message takes
+    (an rcutils_uint8_array_t: address, length, capacity). A sample time computed ahead (a flush) is not
+    sent then: the node publishes it at its release. A sink's error raises, naming its topic."""
+    import ctypes
+
+    from excavator_dynamics.recording.cdr import SensorEncoder
+    from excavator_dynamics.recording.messages import typestore
+    from excavator_dynamics.sensors import SensorInputs
+    model = load_model()
+    suite = SensorSuite(parse_sensors({'gnss': {'enabled': False}}, model=model), model, physics_rate_hz=1000.0)
+    imus, encoder = suite.imus, SensorEncoder(typestore())
+    sent: list[tuple[int, bytes, int, int]] = []
+
+    @ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64)
+    def sink(context, message, allocation):
+        buffer, length, capacity = (ctypes.c_uint64 * 3).from_address(message)
+        sent.append((context, ctypes.string_at(buffer, length), capacity, allocation))
+        return 7 if context == 99 else 0
+    contexts = [1000 + i for i in range(len(imus.mounts))]
+    imus.publish_through(ctypes.cast(sink, ctypes.c_void_p).value, contexts)
+    q, qd, qdd = _trajectory(model)
+    suite.attach(0, 4)
+    released = []
+    for step in range(1, 61):
+        t = step / 1000.0
+        suite.record(step, SensorInputs(q(t), qd(t), qdd(t)))
+        if step == 31:
+            suite.flush(step)           # the sample time of step 30, computed ahead of its release at 32
+            assert len(sent) == 4           # the sample time of step 20 alone, released at 24
+        if step % 4 == 0:
+            for samples in suite.release(suite.stamp_ns(step)):
+                if not samples.published:
+                    encoder.encode(samples)     # what the node's publication does: the first teaches the layout
+                released.append(samples)
+    # steps 10 .. 50, released at 12, 24, 32, 44, 52: the first teaches the layout, the third was computed ahead
+    assert [s.published for s in released] == [False, True, False, True, True]
+    assert len(sent) == 4 * 3
+    byte_strings = [bytes(v) for s in released if s.published for v in s.messages]
+    assert [data for _, data, _, _ in sent] == byte_strings
+    assert byte_strings == [encoder.serialize(x) for s in released if s.published for x in s]
+    assert [c for c, _, _, _ in sent] == contexts * 3
+    assert all(capacity == len(data) and allocation == 0 for _, data, capacity, allocation in sent)
+    imus.publish_through(ctypes.cast(sink, ctypes.c_void_p).value, [1000, 99, 1002, 1003])
+    suite.record(70, SensorInputs(q(0.07), qd(0.07), qdd(0.07)))
+    with pytest.raises(RuntimeError, match='sink of imu_boom returned an error'):
+        suite.release(suite.stamp_ns(72))
+    imus.publish_through(None)
+    assert imus.sample(0, q(0.1), qd(0.1), qdd(0.1)).published is False

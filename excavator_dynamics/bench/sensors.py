@@ -166,12 +166,13 @@ def bench_node_sensors(window_s: float = 0.2, cycles: int = 50, *, foundation: s
         floor = _bare_sensor_publishes(node, node.publication.sensor_encoder.encode(samples))
         lock = node._lock
         samplers = {'with': suite, 'sampled': suite}
-        publish = node.publication.sensors
+        publish, sinks = node.publication.sensors, suite.imus.sinks
 
         def switch(kind: str) -> None:
             with lock:
                 core.sampler = samplers.get(kind)
                 node.publication.sensors = publish if kind == 'with' else lambda samples, sent=None: None
+                suite.imus.publish_through(*(sinks if kind == 'with' else (None,)))    # the IMUs publish themselves
                 floor(kind == 'floor')
 
         switch('without')

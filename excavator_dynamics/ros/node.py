@@ -157,7 +157,7 @@ class ExcavatorSimNode(Node):
                                             frames=self.settings.frames, terrain=self._soil is not None,
                                             clock_topic=p['clock_topic'], actuation=p['actuation'])
         if self.sensors is not None:
-            self.publication.add_sensors(self, self.sensors.keys)
+            self.publication.add_sensors(self, self.sensors)
         for key, callback in (('cylinder_forces', self.inbox.on_cylinder_forces),
                               ('slew_torque', self.inbox.on_slew_torque),
                               ('valve_commands', self.inbox.on_valve_commands), ('step', self.on_step)):

@@ -10,9 +10,15 @@ bytes against rosbags' own serialization) patches the numbers of each snapshot i
 first, which costs less than half of filling and publishing the message objects. Its messages carry the
 default frame ids; with other ``*_frame_id`` parameters (or a topic the encoder could not learn) the node
 fills and publishes message objects instead.
+
+The sensor topics go out as the bytes their sources wrote (:meth:`StatePublication.sensors`); the IMUs'
+from the compiled call that measures them, through rcl's C function (:func:`rcl_publish_serialized_address`,
+what rclpy's ``publish_raw`` calls), with no Python between the four publishes (docs/performance.md).
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -47,6 +53,25 @@ def _msg_class(msgtype: str) -> type:
     pkg, _, name = msgtype.split('/')
     module = __import__(f'{pkg}.msg', fromlist=[name])
     return getattr(module, name)
+
+
+@functools.cache
+def rcl_publish_serialized_address() -> int:
+    """The address of rcl's ``rcl_publish_serialized_message`` in this process: the librcl that rclpy loaded
+    (its path from /proc/self/maps; else the loader's search for librcl.so, as a colcon workspace sets it)."""
+    try:
+        with open('/proc/self/maps') as maps:
+            path = next((line.split()[-1] for line in maps if line.rstrip().endswith('/librcl.so')), 'librcl.so')
+    except OSError:
+        path = 'librcl.so'
+    try:
+        function = ctypes.CDLL(path).rcl_publish_serialized_message
+    except (OSError, AttributeError) as exc:
+        raise RuntimeError(f'sensors: cannot find rcl_publish_serialized_message in {path} ({exc}): the IMUs '
+                           'publish through it') from exc
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    assert address is not None
+    return address
 
 
 def topic_qos(key: str) -> QoSProfile:
@@ -159,24 +184,38 @@ class StatePublication:
         pub['pump_pressure'].publish(mc.float64_msg(snap.pump_pressure_pa, msg=self._pump_p))
         pub['pump_flow'].publish(mc.float64_msg(snap.pump_flow_m3_s, msg=self._pump_q))
 
-    def add_sensors(self, node: Node, keys: tuple[str, ...]) -> None:
-        """Publishers for the sensor topics ``keys`` (a SensorSuite's)."""
-        for key in keys:
+    def add_sensors(self, node: Node, suite: Any) -> None:
+        """Publishers for the sensor topics of ``suite`` (a SensorSuite), its IMUs publishing through rcl from
+        their compiled call (:meth:`~excavator_dynamics.sensors.imu.ImuArray.publish_through`; the node
+        destroys its publishers only after the physics thread has stopped)."""
+        for key in suite.keys:
             topic = tp.BY_KEY[key]
             self.publishers[key] = node.create_publisher(_msg_class(topic.msgtype), topic.name, _qos(topic))
             self._sensor_raw[key] = self.publishers[key].handle.publish_raw
+        if suite.imus is not None:
+            suite.imus.publish_through(rcl_publish_serialized_address(),
+                                       [self.publishers[key].handle.pointer for key in suite.imus.keys])
 
     def sensors(self, released: list, sent: Callable[[str, bytes], None] | None = None) -> None:
         """Publish sensor sample times released together (:meth:`SensorSuite.release`: each one group's
         samples) as their CDR bytes: those an IMU array or a GNSS receiver wrote as it measured (their
         ``messages``), the others patched into templates of rosbags' serialization
         (:class:`~excavator_dynamics.recording.cdr.SensorEncoder`, the messages msg_conversions.sensors builds),
-        no message object; ``sent(topic key, CDR bytes)`` right after each publish (a recorder keeps these
-        bytes: no second serialization)."""
+        no message object, but those their source sent already (``published``: the IMUs' compiled call);
+        ``sent(topic key, CDR bytes)`` right after each publish (a recorder keeps these bytes: no second
+        serialization)."""
         raw, encode = self._sensor_raw, self.sensor_encoder.encode
         for samples in released:
             views = getattr(samples, 'messages', None)
-            pairs = encode(samples) if views is None else zip(samples.keys, map(bytes, views))
+            if views is None:
+                pairs = encode(samples)
+            elif samples.published:
+                if sent is not None:
+                    for key, view in zip(samples.keys, views, strict=True):
+                        sent(key, bytes(view))
+                continue
+            else:
+                pairs = zip(samples.keys, map(bytes, views))
             for key, data in pairs:
                 raw[key](data)
                 if sent is not None:

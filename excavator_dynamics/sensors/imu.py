@@ -13,6 +13,7 @@ frame <- S is ``R_BS = R_REP_PAPER^T R(rpy)``. What an ideal IMU measures, in S:
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -51,7 +52,8 @@ class ImuSamples(SampleTime):
     """One sample time of an :class:`ImuArray`: each IMU's :class:`ImuSample`, made when read from the
     (2m, 3) ``values`` (rows 0..m-1 the angular rates, m..2m-1 the specific forces) that the compiled call
     wrote; of an array that knows its messages (:meth:`ImuArray.write_messages`), ``messages``: each IMU's
-    message bytes, which that call wrote too (a :class:`~.messages.SampleTime`)."""
+    message bytes, which that call wrote too (a :class:`~.messages.SampleTime`), and sent to their sinks
+    (``published``) if the array has them (:meth:`ImuArray.publish_through`)."""
 
     __slots__ = ('array', 'values')
 
@@ -92,13 +94,33 @@ class ImuArray:
         self.frames = tuple(mo.frame_id for mo in self.mounts)
         self.gyro_variance = errors[0][0].sigma_white ** 2 if m else 0.0
         self.accel_variance = errors[0][1].sigma_white ** 2 if m else 0.0
+        #: (a C function's address, a context per IMU) that each message goes to (:meth:`publish_through`)
+        self._sinks: tuple[int, tuple[int, ...]] | None = None
         self.write_messages(None)
+
+    def publish_through(self, function_address: int | None, contexts: Sequence[int] = ()) -> None:
+        """From now on, have the compiled call that measures a sample time at its release (:meth:`take`) hand
+        each IMU's message bytes to ``int32 function(contexts[i], message, 0)`` (:func:`.kernel.imu_measure`'s
+        sinks: the node's publishers through rcl), once the array writes its messages (:meth:`write_messages`);
+        None: no more."""
+        if function_address is not None and len(contexts) != len(self.mounts):
+            raise ValueError(f'ImuArray.publish_through: {len(contexts)} contexts for {len(self.mounts)} IMUs')
+        self._sinks = None if function_address is None else (int(function_address), tuple(map(int, contexts)))
+        self.write_messages(self._messages)
+
+    @property
+    def sinks(self) -> tuple[int, tuple[int, ...]] | None:
+        """(the function's address, the contexts) of :meth:`publish_through`, or None."""
+        return self._sinks
 
     def write_messages(self, messages: MessageLayout | None) -> None:
         """From now on, write each sample time (:meth:`take`) into a copy of ``messages``' template as well, in
         the same compiled call (:attr:`ImuSamples.messages`; the numbers' slots in the C order of the (2m, 3)
-        values); None: no more."""
+        values), and hand them to the sinks (:meth:`publish_through`); None: no more."""
         self._messages = messages
+        sinks = self._sinks if messages is not None else None
+        #: whether :meth:`take` sends its messages to sinks
+        self._sending = sinks is not None
         #: where a sample time's values start in its place (float64s): after its messages' bytes
         self._values_at = at = 0 if messages is None else len(messages.template) // 8
         none = np.zeros(0, dtype=np.int64)
@@ -110,7 +132,10 @@ class ImuArray:
                                   np.transpose(self.r_bs, (0, 2, 1)), float(self.model.params.gravity_m_s2),
                                   self.bank.matrix, self.bank.consts, at,
                                   none if messages is None else messages.f8_dst,
-                                  none if messages is None else messages.stamp_dst)
+                                  none if messages is None else messages.stamp_dst,
+                                  0 if sinks is None else sinks[0],
+                                  () if sinks is None or messages is None else
+                                  tuple((c, a, b) for c, (a, b) in zip(sinks[1], messages.spans, strict=True)))
         #: the next sample times' places, popped from the end: (the buffer's float64 view, the place's offset,
         #: the sample time that reads it)
         self._rows: list[tuple[np.ndarray, int, ImuSamples]] = []
@@ -133,12 +158,14 @@ class ImuArray:
                                                                                    strict=True)])
         return rot.reshape(-1, 3, 3), pos.reshape(-1, 3)
 
-    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int, *, errors: bool = True
-             ) -> ImuSamples | None:
+    def take(self, stamp_ns: int, ring: np.ndarray, period: int, step: int, *, errors: bool = True,
+             send: bool = True) -> ImuSamples | None:
         """Every IMU's measurement at the recorded physics step ``step`` (the sensors' record ``ring`` of
         ``period``: the suite's), stamped ``stamp_ns``, in one compiled call (:func:`.kernel.imu_measure`),
-        which writes the messages' bytes too once :meth:`write_messages` told it where; with ``errors``, their
-        errors advance. None, with nothing advanced, if the row holds another step or its state is not finite."""
+        which writes the messages' bytes too once :meth:`write_messages` told it where, and with ``send`` hands
+        them to the sinks (:meth:`publish_through`; the samples' ``published``); with ``errors``, their errors
+        advance. None, with nothing advanced, if the row holds another step or its state is not finite;
+        RuntimeError, naming the topic, if a sink returned non-zero."""
         rows = self._rows
         if not rows:
             rows = self._rows = self._chunk()
@@ -146,19 +173,22 @@ class ImuArray:
         f8, offset, samples = place
         bank = self.bank
         state = bank.kernel_state if errors else _IDEAL
-        taken = imu_measure(ring, period, step, self._imu, state, f8, offset, stamp_ns)
+        send = send and self._sending
+        taken = imu_measure(ring, period, step, self._imu, state, f8, offset, stamp_ns, send)
         if taken == 2:                  # the block's draws all taken: the next block
             bank.refill()
-            taken = imu_measure(ring, period, step, self._imu, bank.kernel_state, f8, offset, stamp_ns)
-        if taken:
+            taken = imu_measure(ring, period, step, self._imu, bank.kernel_state, f8, offset, stamp_ns, send)
+        if taken == 1:
             rows.append(place)          # unused: the next sample time's
             return None
-        samples.stamp_ns = stamp_ns
+        if taken:
+            raise RuntimeError(f'ImuArray.take: the sink of {self.keys[taken - 3]} returned an error (step {step})')
+        samples.stamp_ns, samples.published = stamp_ns, send
         return samples
 
     def ideal(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angular rate (m, 3), specific force (m, 3)) in each sensor frame, without errors."""
-        samples = self.take(0, given_record(q, qd, qdd), 1, 0, errors=False)
+        samples = self.take(0, given_record(q, qd, qdd), 1, 0, errors=False, send=False)
         if samples is None:
             raise ValueError('ImuArray.ideal: the state (q, qd, qdd) is not finite')
         m = len(self.mounts)
@@ -166,7 +196,7 @@ class ImuArray:
 
     def sample(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> ImuSamples | None:
         """Every IMU's measurement at the given state (q, qd, qdd), stamped ``stamp_ns`` (:meth:`take`)."""
-        return self.take(stamp_ns, given_record(q, qd, qdd), 1, 0)
+        return self.take(stamp_ns, given_record(q, qd, qdd), 1, 0, send=False)
 
     def state(self) -> list:
         """[[gyro state, accel state]] per IMU: each a :meth:`TriadErrors.state`."""

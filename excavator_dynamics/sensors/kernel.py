@@ -5,10 +5,19 @@ then every gyroscope's and accelerometer's errors (:class:`~.noise.TriadBank`'s 
 in the same order), written into their messages' bytes as well: one call a sample time (after a sleep of the
 physics thread each Python-level call costs tens of µs: docs/performance.md). :func:`antenna_enu`: the GNSS
 antennas' positions. These check that the row is the step's and the state finite (a divergence gives no
-samples). numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
+samples). The IMUs' call also hands each message's bytes to a *sink*, a C function it is given the address of
+(:func:`_call_sink`), so that a sample time is published from the call that measures it; the node gives it rcl's
+``rcl_publish_serialized_message`` and its publishers (ros/publication.py), this layer knows only the call's
+form. numba, compiled by ``excavator warm``'s ``sensors`` job; no ROS import."""
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, cast
+
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from ..conventions import FloatArray
 from ..dynamics.jit import njit
@@ -19,29 +28,55 @@ from ..dynamics.views import keep_alive, window
 #: the columns of :func:`imu_measure`'s ``consts`` (one row a triad)
 TURN_ON, PHI, GM_DRIVE, RW_STEP, SIGMA_WHITE, RANGE, RESOLUTION, NOISE = 0, 3, 4, 5, 6, 7, 8, 9
 CONST_COLUMNS = 10
+#: the uint64 words of a sink's message: rcutils_uint8_array_t (= rcl_serialized_message_t): the bytes'
+#: address, their length, the capacity, then the allocator (five pointers, unused by a publish)
+SINK_MESSAGE_WORDS = 8
+
+
+def _call_sink_typing(typingctx: Any, function: Any, context: Any, message: Any) -> tuple[Any, Any] | None:
+    """:func:`_call_sink`'s typing and code: three 64-bit integers in, an int32 out."""
+    if not all(isinstance(a, types.Integer) and getattr(a, 'bitwidth', 0) == 64 for a in (function, context, message)):
+        return None
+    sig = types.int32(function, context, message)
+
+    def codegen(context_: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64 = ir.IntType(64)
+        callee = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), [i64, i64, i64]).as_pointer())
+        return builder.call(callee, [args[1], args[2], ir.Constant(i64, 0)])
+    return sig, codegen
+
+
+#: ``int32 function(context, message, 0)``, the C function at the address ``function`` (three 64-bit
+#: arguments: rcl_publish_serialized_message(publisher, serialized message, allocation)'s form), in compiled code
+_call_sink = cast(Callable[[int, int, int], int], intrinsic(_call_sink_typing))
 
 
 def imu_constants(p: FloatArray, bodies: np.ndarray, r: FloatArray, r_sb: FloatArray, gravity: float,
                   matrix: FloatArray, consts: FloatArray, values_at: int, value_slots: np.ndarray,
-                  stamp_slots: np.ndarray) -> FloatArray:
+                  stamp_slots: np.ndarray, sink_function: int = 0, sinks: tuple[tuple[int, int, int], ...] = ()
+                  ) -> FloatArray:
     """m IMUs' constants in one array, :func:`imu_measure`'s ``imu``: the model's bound parameters ``p`` (its
     kinematics), then m, where a sample time's values go in its place of the buffer (``values_at``, float64s
     from the place's start; also at ``value_slots``, the C order of the (2m, 3) values, and its stamp at the
     uint32 ``stamp_slots``, m seconds then m nanoseconds: its messages' numbers, none without messages), each
     IMU's place ``r`` (m, 3) from its body's mass centre, ``r_sb`` (m, 3, 3) = R_BS^T, the 2m triads'
-    ``matrix`` (2m, 3, 3) and ``consts`` (2m, :data:`CONST_COLUMNS`), each IMU's body and gravity; the last
-    number is where the IMUs' part starts (one array: numba checks and converts every array argument of a
-    call from Python, tens of µs after the physics thread's sleep)."""
+    ``matrix`` (2m, 3, 3) and ``consts`` (2m, :data:`CONST_COLUMNS`), each IMU's body and gravity, then the
+    sinks: each message's (context, first byte, end) in the place and ``sink_function``'s address (none: no
+    sink; the addresses' bits as float64s); the last number is where the IMUs' part starts (one array: numba
+    checks and converts every array argument of a call from Python, tens of µs after the physics thread's
+    sleep)."""
     m = len(bodies)
+    addresses = np.array([sink_function, *(c for c, _, _ in sinks)], dtype=np.uint64).view(np.float64)
     part = np.concatenate([[m, values_at, np.size(value_slots), np.size(stamp_slots)], np.ravel(r), np.ravel(r_sb),
                            np.ravel(matrix), np.ravel(consts), np.asarray(bodies, dtype=float), [gravity],
-                           np.ravel(value_slots), np.ravel(stamp_slots)])
+                           np.ravel(value_slots), np.ravel(stamp_slots), [len(sinks)],
+                           [x for _, start, end in sinks for x in (start, end)], addresses if sinks else []])
     return np.concatenate([p, part, [p.size]])
 
 
 @njit(cache=True)
 def imu_measure(ring: FloatArray, period: int, step: int, imu: FloatArray, state: FloatArray, buffer: FloatArray,
-                offset: int, stamp_ns: int) -> int:
+                offset: int, stamp_ns: int, send: bool) -> int:
     """m IMUs' measurements of the recorded physics step ``step``: the (2m, 3) values (rows 0..m-1 the angular
     rates, m..2m-1 the specific forces, each in its sensor frame) written into the float64 ``buffer`` at the
     place that starts at ``offset`` (and into its messages' bytes there, stamped ``stamp_ns``: the places of
@@ -56,10 +91,12 @@ def imu_measure(ring: FloatArray, period: int, step: int, imu: FloatArray, state
     advanced in place, then the block of draws, (3, 2m, 3) a sample: the drive, the walk and the white noise.
     With k >= 0, each row's triad errors (``matrix``, ``consts``: :data:`TURN_ON` ..., the biases, the
     block's row k, k counted on): y = M x + turn-on + biases + white, clipped to +-range, rounded to the
-    resolution; a row without noise only clipped and rounded; k < 0: the ideal values. Returns 0 when
-    measured; 1, with nothing measured or advanced, if the row holds another step (not recorded) or q, qd or
-    qdd is not finite (a divergence); 2, with nothing done, if the block has no draw left (refill it, call
-    again).
+    resolution; a row without noise only clipped and rounded; k < 0: the ideal values. With ``send`` and
+    sinks in ``imu``, each message's bytes then go to its sink (:func:`_call_sink`: the function's address, the
+    message's context, a :data:`SINK_MESSAGE_WORDS` struct of the bytes' address and length). Returns 0 when
+    measured (and sent); 1, with nothing measured or advanced, if the row holds another step (not recorded) or
+    q, qd or qdd is not finite (a divergence); 2, with nothing done, if the block has no draw left (refill it,
+    call again); 3 + j if message j's sink returned non-zero (measured, and the messages before it sent).
     """
     c = int(imu[imu.shape[0] - 1])
     m = int(imu[c])
@@ -98,6 +135,20 @@ def imu_measure(ring: FloatArray, period: int, step: int, imu: FloatArray, state
         for j in range(stamp_slots // 2):
             u4[2 * offset + int(imu[at_stamps + j])] = sec
             u4[2 * offset + int(imu[at_stamps + stamp_slots // 2 + j])] = nsec
+    at_sinks = slots + value_slots + stamp_slots
+    sinks = int(imu[at_sinks])
+    if send and sinks:
+        words = imu.view(np.uint64)
+        at_addresses = at_sinks + 1 + 2 * sinks
+        message = np.zeros(SINK_MESSAGE_WORDS, dtype=np.uint64)
+        place = buffer.ctypes.data + 8 * offset
+        for j in range(sinks):
+            start, end = int(imu[at_sinks + 1 + 2 * j]), int(imu[at_sinks + 2 + 2 * j])
+            message[0] = place + start
+            message[1] = message[2] = end - start
+            if _call_sink(words[at_addresses], words[at_addresses + 1 + j], message.ctypes.data) != 0:
+                keep_alive(buffer)
+                return 3 + j
     keep_alive(ring)
     keep_alive(imu)
     keep_alive(state)

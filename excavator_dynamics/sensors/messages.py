@@ -79,13 +79,15 @@ class MessagePacker:
 class SampleTime(Sequence[Any]):
     """One sample time of a source (an IMU array, a GNSS receiver): its samples, one a topic of ``keys``,
     made when read (:meth:`_sample`); once the source knows their layout, ``messages``: their bytes (CDR),
-    which it wrote as it measured, as memoryviews or bytes (else None), what the node's publication sends."""
+    which it wrote as it measured, as memoryviews or bytes (else None), what the node's publication sends
+    unless ``published``: the source sent them itself (an IMU array's sinks)."""
 
-    __slots__ = ('keys', 'messages', 'stamp_ns')
+    __slots__ = ('keys', 'messages', 'published', 'stamp_ns')
 
     def __init__(self, keys: tuple[str, ...], stamp_ns: int,
                  messages: tuple[memoryview, ...] | tuple[bytes, ...] | None) -> None:
         self.keys, self.stamp_ns, self.messages = keys, stamp_ns, messages
+        self.published = False
 
     def _sample(self, i: int) -> Any:
         """The sample of topic ``keys[i]`` (0 <= i < len)."""

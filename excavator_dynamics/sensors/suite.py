@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -42,15 +43,19 @@ def period_steps(rate_hz: float, physics_rate_hz: float, field: str) -> int:
     return n
 
 
+_Take = Callable[[int, np.ndarray, int, int], Sequence[Any] | None]
+
+
 class _Group:
     """One group's schedule: its next sample time (the step, the time it is due for release)."""
 
-    __slots__ = ('latency_ns', 'next_release_ns', 'next_step', 'period', 'take')
+    __slots__ = ('ahead', 'latency_ns', 'next_release_ns', 'next_step', 'period', 'take')
 
-    def __init__(self, period: int, latency_ns: int,
-                 take: Callable[[int, np.ndarray, int, int], Sequence[Any] | None]) -> None:
-        #: take(stamp ns, ring, period, step): the group's samples of a recorded step (None: not taken)
+    def __init__(self, period: int, latency_ns: int, take: _Take, ahead: _Take | None = None) -> None:
+        #: take(stamp ns, ring, period, step): the group's samples of a recorded step (None: not taken) at
+        #: their release; ``ahead`` the same before it (:meth:`SensorSuite.flush`: nothing sent to a sink)
         self.period, self.latency_ns, self.take = period, latency_ns, take
+        self.ahead = take if ahead is None else ahead
         self.next_step = 0
         self.next_release_ns = latency_ns
 
@@ -83,7 +88,7 @@ class SensorSuite:
             self.imus = imus = ImuArray(c.imu, model, imu_seed)
             groups.append(_Group(period_steps(c.imu.rate_hz, physics_rate_hz,
                                                      f'{c.source}: sensors.imu.rate_hz'),
-                                 round(c.imu.latency_s * 1e9), imus.take))
+                                 round(c.imu.latency_s * 1e9), imus.take, partial(imus.take, send=False)))
         if c.gnss.enabled:
             gnss = self.gnss = GnssReceiver(c.gnss, model, gnss_seed, fix_status=fix_status)
             groups.append(_Group(period_steps(c.gnss.rate_hz, physics_rate_hz,
@@ -207,7 +212,7 @@ class SensorSuite:
         for g in self.groups:           # one loop for the schedule and the next release (a call costs µs here)
             release = g.next_release_ns
             if release <= now_ns:
-                step, latency, take = g.next_step, g.latency_ns, g.take
+                step, latency, take = g.next_step, g.latency_ns, g.ahead if timed else g.take
                 while release <= now_ns and step <= last_step:
                     samples = take(release - latency, ring, period, step)
                     if samples is None:
