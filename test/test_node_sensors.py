@@ -229,9 +229,10 @@ def test_replay_of_the_hydraulic_transducers(tmp_path):
 
 def test_the_sensor_topics_go_out_and_into_the_recording_as_rosbags_cdr_of_their_messages(tmp_path):
     """The node publishes each sensor sample's CDR straight from a template (no message object; the IMUs' from
-    their compiled call, through rcl): the bytes a raw subscriber receives are rosbags' serialization of the message msg_conversions.sensors builds for the
-    same sample (every kind: IMU, fix, heading, chamber pressures, pump pressure; with and without a fix),
-    and the recording holds those bytes, which rosbags reads back."""
+    their compiled call, through rcl): the bytes a raw subscriber receives are rosbags' serialization of the
+    message msg_conversions.sensors builds for the same sample (every kind: IMU, fix, heading, chamber
+    pressures, pump pressure; with and without a fix), and the recording holds those bytes, which rosbags
+    reads back."""
     import threading
 
     from rclpy.serialization import serialize_message
