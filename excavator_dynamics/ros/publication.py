@@ -207,17 +207,13 @@ class StatePublication:
         raw, encode = self._sensor_raw, self.sensor_encoder.encode
         for samples in released:
             views = getattr(samples, 'messages', None)
-            if views is None:
-                pairs = encode(samples)
-            elif samples.published:
-                if sent is not None:
-                    for key, view in zip(samples.keys, views, strict=True):
-                        sent(key, bytes(view))
+            published = views is not None and samples.published
+            if published and sent is None:
                 continue
-            else:
-                pairs = zip(samples.keys, map(bytes, views))
+            pairs = encode(samples) if views is None else zip(samples.keys, map(bytes, views))
             for key, data in pairs:
-                raw[key](data)
+                if not published:
+                    raw[key](data)
                 if sent is not None:
                     sent(key, data)
 

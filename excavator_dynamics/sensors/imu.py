@@ -119,7 +119,7 @@ class ImuArray:
         values), and hand them to the sinks (:meth:`publish_through`); None: no more."""
         self._messages = messages
         sinks = self._sinks if messages is not None else None
-        #: whether :meth:`take` sends its messages to sinks
+        #: whether :meth:`take` sends its messages to sinks (both set: one load in the hot path)
         self._sending = sinks is not None
         #: where a sample time's values start in its place (float64s): after its messages' bytes
         self._values_at = at = 0 if messages is None else len(messages.template) // 8
