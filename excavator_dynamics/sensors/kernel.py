@@ -148,7 +148,9 @@ def imu_measure(ring: FloatArray, period: int, step: int, imu: FloatArray, state
             message[1] = message[2] = end - start
             if _call_sink(words[at_addresses], words[at_addresses + 1 + j], message.ctypes.data) != 0:
                 keep_alive(buffer)
+                keep_alive(message)
                 return 3 + j
+        keep_alive(message)             # its address went to the sinks: alive up to here, as the buffer
     keep_alive(ring)
     keep_alive(imu)
     keep_alive(state)
